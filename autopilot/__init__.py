@@ -1,0 +1,1 @@
+"""Bundled autopilot: guidance and control only, no sockets (see its own issue)."""
