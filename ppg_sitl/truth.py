@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Truth:
     t: float                    #: simulated time, s
     pos_ned: np.ndarray         #: payload CG position relative to home, NED, m

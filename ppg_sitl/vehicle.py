@@ -25,7 +25,7 @@ from .schema import SchemaError, build, param, to_mapping
 VEHICLE_DIR = Path(__file__).parent / "vehicles"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Geometry:
     span_m: float = param(unit="m", gt=0, doc="canopy span b (flat projection used by the paper)")
     chord_m: float = param(unit="m", gt=0, doc="canopy mean chord c")
@@ -44,7 +44,7 @@ class Geometry:
         return self.span_m / self.chord_m
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Inertia:
     xx: float = param(unit="kg m^2", gt=0)
     yy: float = param(unit="kg m^2", gt=0)
@@ -61,7 +61,7 @@ class Inertia:
             raise SchemaError(f"{source}: {path}.xz: inertia tensor is not positive definite")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Mass:
     canopy_kg: float = param(unit="kg", gt=0, doc="canopy structural mass m_c")
     payload_kg: float = param(unit="kg", gt=0, doc="payload mass m_p (pilot or fuselage, motor)")
@@ -70,7 +70,7 @@ class Mass:
     enclosed_air_volume_m3: float = param(unit="m^3", min=0, doc="air enclosed in the canopy; A00 = rho * volume")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ApparentMass:
     """Apparent (added) mass of the canopy, eq. (9)-(10), (23).
 
@@ -88,7 +88,7 @@ class ApparentMass:
             raise SchemaError(f"{source}: {path}.model: unknown apparent-mass model {self.model!r}")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Aerodynamics:
     """Canopy stability-derivative model and payload drag (see ppg_sitl/aero.py).
 
@@ -126,7 +126,7 @@ class Aerodynamics:
     alpha_max_deg: float = param(40.0, unit="deg", doc="above this the canopy stalls (model domain)")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Joints:
     k: float = param(min=0, unit="m/rad", doc="relative-yaw spring per newton of F_cTZ, eq. (28)")
     c: float = param(min=0, unit="N m s/rad", doc="relative-yaw damper, eq. (28)")
@@ -134,13 +134,13 @@ class Joints:
     c_m: float = param(min=0, unit="N m s/rad", doc="relative-pitch damper at the joints, eq. (19)")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Brakes:
     max_deflection: float = param(0.25, gt=0, max=1.5, doc="deflection (pull/chord) at full command")
     rate_per_s: float = param(1.0, gt=0, doc="servo slew rate in deflection units per second")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Motor:
     static_thrust_N: float = param(400.0, min=0, unit="N", doc="thrust at full throttle and zero airspeed")
     zero_thrust_airspeed_m_s: float = param(25.0, gt=0, unit="m/s", doc="airspeed at which thrust falls to zero")
@@ -149,7 +149,7 @@ class Motor:
     efficiency: float = param(0.7, gt=0, max=1, doc="electrical to shaft power")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Battery:
     cells: int = param(12, gt=0)
     capacity_Ah: float = param(40.0, gt=0, unit="A h")
@@ -159,7 +159,7 @@ class Battery:
     avionics_W: float = param(10.0, min=0, unit="W")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Sensors:
     imu_rate_hz: float = param(200.0, gt=0, unit="Hz")
     accel_noise_m_s2: float = param(0.05, min=0, unit="m/s^2")
@@ -182,12 +182,12 @@ class Sensors:
     gps_vel_noise_m_s: float = param(0.1, min=0, unit="m/s")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Simulation:
     physics_rate_hz: float = param(400.0, min=50, max=10000, unit="Hz", doc="fixed RK4 step rate")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Vehicle:
     name: str = param()
     description: str = param("")
