@@ -107,9 +107,10 @@ def dryden_scale_lengths(alt_agl_m: float) -> tuple[float, float, float]:
     * in between: linear interpolation in h (the handbook's recommendation).
 
     h is clamped to at least 10 ft (the handbook gives no data closer to the
-    ground).  Note that the scale lengths used here are those of the
-    "L_v" convention of MIL-F-8785C (not the 2L convention of MIL-HDBK-1797's
-    lateral forms); the spectra below are written accordingly.
+    ground).  These are the MIL-F-8785C lengths; MIL-HDBK-1797 writes the
+    same model with L_u = 2 L_v, h = 2 L_w and its lateral/vertical spectra in
+    terms of 2L, which is identical.  The spectra in :class:`WindField` use
+    the MIL-F-8785C form.
     """
     h = max(alt_agl_m / FT, 10.0)
     if h <= 1000.0:
