@@ -22,63 +22,174 @@ import numpy as np
 from numba import njit
 
 
+# --- allocation-free forms --------------------------------------------------
+# The hot path (dynamics.derivatives) keeps 3-vectors as 3-tuples and 3x3
+# matrices as row-major 9-tuples, M = (M00, M01, M02, M10, ..., M22).  numba
+# holds tuples in registers, so these cost no heap allocation; the array
+# functions further down are thin wrappers around them.
+
+
+@njit(cache=True)
+def T_pc_t(theta_pc: float, psi_pc: float):
+    """Eq. (2) as a row-major 9-tuple: T_pc = Rz(psi_pc) Ry(theta_pc)."""
+    ct, st = math.cos(theta_pc), math.sin(theta_pc)
+    cp, sp = math.cos(psi_pc), math.sin(psi_pc)
+    return (ct * cp, -sp, st * cp,
+            ct * sp, cp, st * sp,
+            -st, 0.0, ct)
+
+
+@njit(cache=True)
+def dT_pc_t(theta_pc: float, psi_pc: float):
+    """(dT_pc/dtheta_pc, dT_pc/dpsi_pc) as row-major 9-tuples."""
+    ct, st = math.cos(theta_pc), math.sin(theta_pc)
+    cp, sp = math.cos(psi_pc), math.sin(psi_pc)
+    Tt = (-st * cp, 0.0, ct * cp,
+          -st * sp, 0.0, ct * sp,
+          -ct, 0.0, -st)
+    Tp = (-ct * sp, -cp, -st * sp,
+          ct * cp, -sp, st * cp,
+          0.0, 0.0, 0.0)
+    return Tt, Tp
+
+
+@njit(cache=True)
+def C_bn_t(phi: float, theta: float, psi: float):
+    """NED -> body direction cosines (3-2-1 Euler angles) as a row-major 9-tuple."""
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    return (ct * cp, ct * sp, -st,
+            sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct,
+            cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct)
+
+
+@njit(cache=True)
+def euler_rates_t(phi: float, theta: float, p: float, q: float, r: float):
+    """(phi_dot, theta_dot, psi_dot) from body rates, 3-2-1 Euler angles."""
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct = math.cos(theta)
+    tt = math.tan(theta)
+    return (p + (q * sf + r * cf) * tt, q * cf - r * sf, (q * sf + r * cf) / ct)
+
+
+@njit(cache=True)
+def v3(a, i=0):
+    """The 3-tuple a[i:i+3]."""
+    return (a[i], a[i + 1], a[i + 2])
+
+
+@njit(cache=True)
+def m3(a, i=0):
+    """The row-major 3x3 stored at a[i:i+9], as a 9-tuple."""
+    return (a[i], a[i + 1], a[i + 2], a[i + 3], a[i + 4], a[i + 5], a[i + 6], a[i + 7], a[i + 8])
+
+
+@njit(cache=True)
+def v_add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+@njit(cache=True)
+def v_sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+@njit(cache=True)
+def v_scale(s, a):
+    return (s * a[0], s * a[1], s * a[2])
+
+
+@njit(cache=True)
+def v_cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@njit(cache=True)
+def m_v(M, v):
+    """M v."""
+    return (M[0] * v[0] + M[1] * v[1] + M[2] * v[2],
+            M[3] * v[0] + M[4] * v[1] + M[5] * v[2],
+            M[6] * v[0] + M[7] * v[1] + M[8] * v[2])
+
+
+@njit(cache=True)
+def mt_v(M, v):
+    """M^T v."""
+    return (M[0] * v[0] + M[3] * v[1] + M[6] * v[2],
+            M[1] * v[0] + M[4] * v[1] + M[7] * v[2],
+            M[2] * v[0] + M[5] * v[1] + M[8] * v[2])
+
+
+@njit(cache=True)
+def m_add(A, B):
+    return (A[0] + B[0], A[1] + B[1], A[2] + B[2], A[3] + B[3], A[4] + B[4], A[5] + B[5],
+            A[6] + B[6], A[7] + B[7], A[8] + B[8])
+
+
+@njit(cache=True)
+def m_scale(s, A):
+    return (s * A[0], s * A[1], s * A[2], s * A[3], s * A[4], s * A[5], s * A[6], s * A[7],
+            s * A[8])
+
+
+@njit(cache=True)
+def m_col(M, j):
+    """Column j of M as a 3-tuple."""
+    return (M[j], M[3 + j], M[6 + j])
+
+
+@njit(cache=True)
+def m_mt(A, B):
+    """A B^T."""
+    return (A[0] * B[0] + A[1] * B[1] + A[2] * B[2],
+            A[0] * B[3] + A[1] * B[4] + A[2] * B[5],
+            A[0] * B[6] + A[1] * B[7] + A[2] * B[8],
+            A[3] * B[0] + A[4] * B[1] + A[5] * B[2],
+            A[3] * B[3] + A[4] * B[4] + A[5] * B[5],
+            A[3] * B[6] + A[4] * B[7] + A[5] * B[8],
+            A[6] * B[0] + A[7] * B[1] + A[8] * B[2],
+            A[6] * B[3] + A[7] * B[4] + A[8] * B[5],
+            A[6] * B[6] + A[7] * B[7] + A[8] * B[8])
+
+
+@njit(cache=True)
+def skew_t(v):
+    """The cross-product matrix v^x as a 9-tuple."""
+    return (0.0, -v[2], v[1],
+            v[2], 0.0, -v[0],
+            -v[1], v[0], 0.0)
+
+
+@njit(cache=True)
+def _to_array3x3(M) -> np.ndarray:
+    A = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            A[i, j] = M[3 * i + j]
+    return A
+
+
+# --- array forms ---------------------------------------------------------------
+
+
 @njit(cache=True)
 def T_pc(theta_pc: float, psi_pc: float) -> np.ndarray:
     """Eq. (2): rotation from the payload frame to the canopy frame, Rz(psi_pc) Ry(theta_pc)."""
-    ct, st = math.cos(theta_pc), math.sin(theta_pc)
-    cp, sp = math.cos(psi_pc), math.sin(psi_pc)
-    T = np.empty((3, 3))
-    T[0, 0] = ct * cp
-    T[0, 1] = -sp
-    T[0, 2] = st * cp
-    T[1, 0] = ct * sp
-    T[1, 1] = cp
-    T[1, 2] = st * sp
-    T[2, 0] = -st
-    T[2, 1] = 0.0
-    T[2, 2] = ct
-    return T
+    return _to_array3x3(T_pc_t(theta_pc, psi_pc))
 
 
 @njit(cache=True)
 def dT_pc(theta_pc: float, psi_pc: float) -> tuple[np.ndarray, np.ndarray]:
     """Partial derivatives of T_pc with respect to theta_pc and psi_pc."""
-    ct, st = math.cos(theta_pc), math.sin(theta_pc)
-    cp, sp = math.cos(psi_pc), math.sin(psi_pc)
-    Tt = np.zeros((3, 3))
-    Tt[0, 0] = -st * cp
-    Tt[0, 2] = ct * cp
-    Tt[1, 0] = -st * sp
-    Tt[1, 2] = ct * sp
-    Tt[2, 0] = -ct
-    Tt[2, 2] = -st
-    Tp = np.zeros((3, 3))
-    Tp[0, 0] = -ct * sp
-    Tp[0, 1] = -cp
-    Tp[0, 2] = -st * sp
-    Tp[1, 0] = ct * cp
-    Tp[1, 1] = -sp
-    Tp[1, 2] = st * cp
-    return Tt, Tp
+    Tt, Tp = dT_pc_t(theta_pc, psi_pc)
+    return _to_array3x3(Tt), _to_array3x3(Tp)
 
 
 @njit(cache=True)
 def C_bn(phi: float, theta: float, psi: float) -> np.ndarray:
     """Direction cosine matrix NED -> body for 3-2-1 Euler angles (the paper's T_Ic, T_Ip)."""
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    C = np.empty((3, 3))
-    C[0, 0] = ct * cp
-    C[0, 1] = ct * sp
-    C[0, 2] = -st
-    C[1, 0] = sf * st * cp - cf * sp
-    C[1, 1] = sf * st * sp + cf * cp
-    C[1, 2] = sf * ct
-    C[2, 0] = cf * st * cp + sf * sp
-    C[2, 1] = cf * st * sp - sf * cp
-    C[2, 2] = cf * ct
-    return C
+    return _to_array3x3(C_bn_t(phi, theta, psi))
 
 
 @njit(cache=True)
@@ -99,35 +210,27 @@ def euler_from_C_bn(C: np.ndarray) -> np.ndarray:
 @njit(cache=True)
 def euler_rates(phi: float, theta: float, p: float, q: float, r: float) -> np.ndarray:
     """Euler-angle rates [phi_dot, theta_dot, psi_dot] from body rates (the kinematics rows of eq. 35)."""
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct = math.cos(theta)
-    tt = math.tan(theta)
+    er = euler_rates_t(phi, theta, p, q, r)
     out = np.empty(3)
-    out[0] = p + (q * sf + r * cf) * tt
-    out[1] = q * cf - r * sf
-    out[2] = (q * sf + r * cf) / ct
+    out[0] = er[0]
+    out[1] = er[1]
+    out[2] = er[2]
     return out
 
 
 @njit(cache=True)
 def skew(v: np.ndarray) -> np.ndarray:
     """The cross-product matrix v^x, so that skew(v) @ w == cross(v, w)."""
-    S = np.zeros((3, 3))
-    S[0, 1] = -v[2]
-    S[0, 2] = v[1]
-    S[1, 0] = v[2]
-    S[1, 2] = -v[0]
-    S[2, 0] = -v[1]
-    S[2, 1] = v[0]
-    return S
+    return _to_array3x3(skew_t(v))
 
 
 @njit(cache=True)
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    c = v_cross(a, b)
     out = np.empty(3)
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
+    out[0] = c[0]
+    out[1] = c[1]
+    out[2] = c[2]
     return out
 
 
