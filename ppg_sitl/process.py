@@ -34,7 +34,13 @@ import numpy as np
 from .mavlink.commands import CommandDispatcher
 from .mavlink.dialect import mavlink, new_codec
 from .mavlink.endpoint import TlogWriter, UdpEndpoint
-from .mavlink.inputs import FUNC_BRAKE_LEFT, FUNC_BRAKE_RIGHT, FUNC_THROTTLE, ActuatorCommand, InputMixer
+from .mavlink.inputs import (
+    FUNC_BRAKE_LEFT,
+    FUNC_BRAKE_RIGHT,
+    FUNC_THROTTLE,
+    ActuatorCommand,
+    InputMixer,
+)
 from .mavlink.missions import MissionProtocol, MissionStore
 from .mavlink.params import ParamProtocol, ParamStore
 from .mavlink.sitl_params import build_param_defs
@@ -504,14 +510,15 @@ class VehicleProcess:
         if mid == M.MAVLINK_MSG_ID_GPS_RAW_INT:
             g = self.gps_sample
             if g is None or not self._gps_ok():
-                return M.MAVLink_gps_raw_int_message(int(t * 1e6), M.GPS_FIX_TYPE_NO_FIX, 0, 0, 0,
+                fix = M.GPS_FIX_TYPE_NO_FIX if self._gps_ok() else M.GPS_FIX_TYPE_NO_GPS
+                return M.MAVLink_gps_raw_int_message(int(t * 1e6), fix, 0, 0, 0,
                                                      65535, 65535, 65535, 65535, 0)
             vel = g.ground_speed_m_s
             return M.MAVLink_gps_raw_int_message(
                 int(g.time_usec), int(g.fix_type), int(round(g.lat_deg * 1e7)), int(round(g.lon_deg * 1e7)),
                 int(round(g.alt_msl_m * 1000)), _u16(g.eph_m * 100), _u16(g.epv_m * 100), _u16(vel * 100),
                 _u16((g.course_deg % 360.0) * 100) if vel > 0.1 else 65535, int(g.satellites),
-                0, int(g.eph_m * 1000), int(g.epv_m * 1000), int(200), 0, 0)
+                0, int(g.eph_m * 1000), int(g.epv_m * 1000), 200, 0, 0)
         if mid == M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
             lat, lon, alt = self._geo(tr)
             q, w, v, f = tr.q_p, tr.omega_p, tr.vel_ned, tr.specific_force_p

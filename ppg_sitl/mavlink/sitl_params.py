@@ -1,0 +1,144 @@
+"""The vehicle's parameter table: every simulation setting, REAL32, grouped by prefix.
+
+``SIM_*`` the simulated world (wind, gusts, sensor noise, GPS, failures),
+``RC*`` the RC input mapping, ``SERVO*`` the external-autopilot output
+mapping, ``MAV_TYPE`` the heartbeat type.  Each change is applied at once
+through its callback.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+from .inputs import N_RC, N_SERVO
+from .params import ParamDef
+
+log = logging.getLogger(__name__)
+_warned: set[str] = set()
+
+
+def _setattr_any(obj, names: tuple[str, ...], value) -> None:
+    """Set the first of ``names`` that ``obj`` has (sensor attribute names differ by model)."""
+    for n in names:
+        if hasattr(obj, n):
+            setattr(obj, n, value)
+            return
+    key = f"{type(obj).__name__}.{names[0]}"
+    if key not in _warned:
+        _warned.add(key)
+        log.warning("%s has none of %s: parameter has no effect", type(obj).__name__, names)
+
+
+def build_param_defs(p) -> list[ParamDef]:
+    """``p`` is the VehicleProcess (it has .sim, .mixer, .vehicle, .mav_type)."""
+    v = p.vehicle
+    s = v.sensors
+    sim = p.sim
+    wind = sim.wind
+    sens = sim.sensors
+    act = sim.actuators
+    cfg = p.mixer.cfg
+    defs: list[ParamDef] = []
+
+    def add(name, default, lo, hi, doc, apply=None, unit="", integer=False):
+        defs.append(ParamDef(name, float(default), lo, hi, doc, unit, integer, apply))
+
+    def flag(name, doc, apply):
+        add(name, 0, 0, 1, doc, lambda x: apply(bool(x)), integer=True)
+
+    # -- world ----------------------------------------------------------------
+    add("SIM_WIND_SPD", wind.speed_m_s, 0, 40, "steady wind speed", lambda x: setattr(wind, "speed_m_s", x), "m/s")
+    add("SIM_WIND_DIR", wind.from_deg, 0, 360, "direction the wind blows from",
+        lambda x: setattr(wind, "from_deg", x), "deg")
+    add("SIM_WIND_VERT", getattr(wind, "vertical_m_s", 0.0), -10, 10, "steady vertical wind, up positive",
+        lambda x: setattr(wind, "vertical_m_s", x), "m/s")
+    add("SIM_WIND_TURB", wind.turbulence_sigma_m_s, 0, 10, "Dryden turbulence sigma",
+        lambda x: setattr(wind, "turbulence_sigma_m_s", x), "m/s")
+    add("SIM_GUST_SPD", 5.0, 0, 30, "gust peak speed (for SIM_GUST_START)", None, "m/s")
+    add("SIM_GUST_DIR", 0.0, 0, 360, "direction the gust blows from", None, "deg")
+    add("SIM_GUST_DUR", 3.0, 0.1, 120, "gust duration (1-cosine)", None, "s")
+
+    def gust(x):
+        if x < 0:
+            return
+        a = math.radians(p.params.get("SIM_GUST_DIR", 0.0))
+        spd = p.params.get("SIM_GUST_SPD", 5.0)
+        wind.add_gust(max(x, sim.t), p.params.get("SIM_GUST_DUR", 3.0),
+                      (-spd * math.cos(a), -spd * math.sin(a), 0.0))
+        p.event(f"Gust {spd:g} m/s from {math.degrees(a):.0f} deg at t={max(x, sim.t):.1f} s", 6)
+
+    add("SIM_GUST_START", -1, -1, 1e7, "set >= 0: schedule a gust at this sim time (past = now)", gust, "s")
+
+    # -- sensors ----------------------------------------------------------------
+    add("SIM_ACC_RND", s.accel_noise_m_s2, 0, 20, "accelerometer white noise",
+        lambda x: _setattr_any(sens, ("accel_noise_m_s2", "accel_noise"), x), "m/s/s")
+    add("SIM_GYR_RND", s.gyro_noise_rad_s, 0, 2, "gyro white noise",
+        lambda x: _setattr_any(sens, ("gyro_noise_rad_s", "gyro_noise"), x), "rad/s")
+    add("SIM_MAG_RND", s.mag_noise_gauss, 0, 2, "magnetometer white noise",
+        lambda x: _setattr_any(sens, ("mag_noise_gauss", "mag_noise"), x), "gauss")
+    add("SIM_BARO_RND", s.baro_noise_pa, 0, 1000, "barometer white noise",
+        lambda x: _setattr_any(sens, ("baro_noise_pa", "baro_noise"), x), "Pa")
+    add("SIM_ARSPD_RND", s.diff_pressure_noise_pa, 0, 100, "differential pressure white noise",
+        lambda x: _setattr_any(sens, ("diff_pressure_noise_pa", "diff_pressure_noise"), x), "Pa")
+    flag("SIM_GPS_DISABLE", "1: the GPS gives no fix", lambda b: _setattr_any(sens, ("gps_enabled",), not b))
+    add("SIM_GPS_FIX", s.gps_fix_type, 0, 6, "GPS fix type reported (3 = 3D)",
+        lambda x: _setattr_any(sens, ("gps_fix_type", "fix_type"), int(x)), integer=True)
+    add("SIM_GPS_NUMSATS", s.gps_satellites, 0, 64, "satellites visible",
+        lambda x: _setattr_any(sens, ("gps_satellites", "satellites"), int(x)), integer=True)
+    add("SIM_GPS_HACC", s.gps_eph_m, 0, 100, "horizontal 1-sigma position error",
+        lambda x: _setattr_any(sens, ("gps_eph_m", "eph_m"), x), "m")
+    add("SIM_GPS_VACC", s.gps_epv_m, 0, 100, "vertical 1-sigma position error",
+        lambda x: _setattr_any(sens, ("gps_epv_m", "epv_m"), x), "m")
+    add("SIM_GPS_VEL_RND", s.gps_vel_noise_m_s, 0, 10, "GPS velocity noise",
+        lambda x: _setattr_any(sens, ("gps_vel_noise_m_s", "vel_noise_m_s"), x), "m/s")
+    add("SIM_GPS_LAG_MS", s.gps_latency_s * 1000, 0, 2000, "GPS latency",
+        lambda x: _setattr_any(sens, ("gps_latency_s", "latency_s"), x / 1000.0), "ms")
+    add("SIM_GPS_RATE", s.gps_rate_hz, 1, 50, "GPS sample rate", lambda x: p.set_gps_rate(x), "Hz")
+
+    # -- failures ----------------------------------------------------------------
+    flag("SIM_ENGINE_FAIL", "1: the motor gives no thrust", lambda b: setattr(act.motor, "failed", b))
+    flag("SIM_BRK_L_STUCK", "1: left brake servo stuck where it is", lambda b: setattr(act.left, "stuck", b))
+    flag("SIM_BRK_R_STUCK", "1: right brake servo stuck", lambda b: setattr(act.right, "stuck", b))
+    flag("SIM_BRK_L_BRK", "1: left brake line broken (no deflection)", lambda b: setattr(act.left, "broken", b))
+    flag("SIM_BRK_R_BRK", "1: right brake line broken", lambda b: setattr(act.right, "broken", b))
+    flag("SIM_BATT_FAIL", "1: battery fails (no power)", lambda b: setattr(act.battery, "failed", b))
+    flag("SIM_RC_FAIL", "1: every RC/joystick input is lost", lambda b: setattr(cfg, "rc_fail", b))
+
+    # -- identity ---------------------------------------------------------------
+    add("MAV_TYPE", p.mav_type, 0, 255, "HEARTBEAT type (28 = PARAFOIL)",
+        lambda x: setattr(p, "mav_type", int(x)), integer=True)
+
+    # -- RC input mapping --------------------------------------------------------
+    add("RC_FS_TIMEOUT", cfg.rc_timeout_s, 0.1, 60, "RC/joystick silence before the failsafe",
+        lambda x: setattr(cfg, "rc_timeout_s", x), "s")
+    add("RC_MAP_ROLL", cfg.map_roll, 1, N_RC, "RC channel: roll = differential brake",
+        lambda x: setattr(cfg, "map_roll", int(x)), integer=True)
+    add("RC_MAP_PITCH", cfg.map_pitch, 1, N_RC, "RC channel: pitch = symmetric brake",
+        lambda x: setattr(cfg, "map_pitch", int(x)), integer=True)
+    add("RC_MAP_THR", cfg.map_throttle, 1, N_RC, "RC channel: throttle",
+        lambda x: setattr(cfg, "map_throttle", int(x)), integer=True)
+    for i in range(N_RC):
+        c = cfg.rc[i]
+        n = i + 1
+        add(f"RC{n}_MIN", c.min, 800, 2200, f"RC{n} minimum PWM", lambda x, c=c: setattr(c, "min", x), "us")
+        add(f"RC{n}_MAX", c.max, 800, 2200, f"RC{n} maximum PWM", lambda x, c=c: setattr(c, "max", x), "us")
+        add(f"RC{n}_TRIM", c.trim, 800, 2200, f"RC{n} trim PWM", lambda x, c=c: setattr(c, "trim", x), "us")
+        add(f"RC{n}_REVERSED", 0, 0, 1, f"RC{n} reversed", lambda x, c=c: setattr(c, "reversed", bool(x)),
+            integer=True)
+
+    # -- external-autopilot outputs ---------------------------------------------
+    add("SERVO_TIMEOUT", cfg.servo_timeout_s, 0.05, 10, "servo/HIL output silence before the failsafe",
+        lambda x: setattr(cfg, "servo_timeout_s", x), "s")
+    for i in range(N_SERVO):
+        c = cfg.servo[i]
+        n = i + 1
+        add(f"SERVO{n}_FUNCTION", c.function, 0, 3, f"output {n}: 0 none, 1 left brake, 2 right brake, 3 throttle",
+            lambda x, c=c: setattr(c, "function", int(x)), integer=True)
+        add(f"SERVO{n}_MIN", c.min, 500, 2500, f"output {n} minimum PWM", lambda x, c=c: setattr(c, "min", x), "us")
+        add(f"SERVO{n}_MAX", c.max, 500, 2500, f"output {n} maximum PWM", lambda x, c=c: setattr(c, "max", x), "us")
+        add(f"SERVO{n}_TRIM", c.trim, 500, 2500, f"output {n} PWM for zero command",
+            lambda x, c=c: setattr(c, "trim", x), "us")
+        add(f"SERVO{n}_REVERSED", 0, 0, 1, f"output {n} reversed",
+            lambda x, c=c: setattr(c, "reversed", bool(x)), integer=True)
+    return defs
