@@ -1,0 +1,263 @@
+"""Command line: argument parsing only; each verb calls one function.
+
+    ppg-sitl run        the SITL vehicle over MAVLink (see ppg_sitl/cli_run.py)
+    ppg-sitl trim       steady glide, or powered level flight with --airspeed
+    ppg-sitl modes      eigenvalues and matrices beside the paper's
+    ppg-sitl simulate   open-loop manoeuvre or input CSV -> CSV (+ PNG)
+    ppg-sitl calibrate  re-fit the default vehicle to the paper
+    ppg-sitl vehicles   list the bundled vehicles
+
+Bad numbers, files or names give a one-line error and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit code 2."""
+
+
+def _finite(kind=float, positive=False, nonneg=False):
+    def conv(text):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"must be finite: {text!r}")
+        if positive and v <= 0:
+            raise argparse.ArgumentTypeError(f"must be > 0: {text!r}")
+        if nonneg and v < 0:
+            raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
+        return v
+    return conv
+
+
+def _model(name):
+    from .model import Model
+    from .schema import SchemaError
+
+    try:
+        return Model.load(name)
+    except SchemaError as exc:
+        raise CliError(str(exc)) from None
+
+
+# --- trim --------------------------------------------------------------------
+def cmd_trim(args) -> int:
+    from .trim import TrimError, trim_glide, trim_level, trim_turn
+
+    model = _model(args.vehicle)
+    try:
+        if args.airspeed is not None:
+            tr = trim_level(model, args.airspeed, alt_msl_m=args.alt)
+        elif args.delta_r is not None:
+            tr = trim_turn(model, args.delta_r, alt_msl_m=args.alt)
+        else:
+            tr = trim_glide(model, alt_msl_m=args.alt)
+    except TrimError as exc:
+        raise CliError(str(exc)) from None
+    s = tr.summary()
+    if args.json:
+        print(json.dumps(s, indent=2))
+    else:
+        kind = ("level flight" if args.airspeed is not None else
+                "steady turn" if args.delta_r is not None else "steady glide")
+        print(f"{model.vehicle.name}: {kind} at {args.alt:g} m MSL")
+        for k, v in s.items():
+            print(f"  {k:18s} {v: .6g}")
+    return 0
+
+
+# --- modes -------------------------------------------------------------------
+def modes_report(model) -> dict:
+    """Eigenvalues beside Table 1 and the normalised matrix differences from Appendix 2."""
+    from scipy.optimize import linear_sum_assignment
+
+    from .linear import linearise, modes, split, split_T, state_transform
+    from .paper import matrices, table1
+    from .trim import trim_glide
+
+    tr = trim_glide(model)
+    A, B = linearise(model, tr.X, tr.u)
+    lon, lat = split(A, B)
+    Tl, Tt = split_T(state_transform(model, tr.X))
+    ref = matrices()
+    ours = {"A_long": lon.A, "B_long": lon.B, "T_long": Tl, "A_lat": lat.A, "B_lat": lat.B, "T_lat": Tt}
+    err = {k: float(np.linalg.norm(ours[k] - ref[k]) / np.linalg.norm(ref[k])) for k in ours}
+    ms = modes(lon, lat)
+    pub = table1()
+    out = []
+    for blk in ("longitudinal", "lateral"):
+        mine = [m for m in ms if m.block == blk]
+        theirs = [p for p in pub if p["block"] == blk]
+        cost = np.array([[abs(m.eigenvalue - p["eigenvalue"]) / max(abs(p["eigenvalue"]), 1e-3)
+                          + (0 if m.name == p["name"] else 0.5) for p in theirs] for m in mine])
+        ri, ci = linear_sum_assignment(cost)
+        match = dict(zip(ri, ci))
+        for i, m in enumerate(mine):
+            row = {"name": m.name, "block": blk, "real": m.eigenvalue.real, "imag": m.eigenvalue.imag,
+                   "wn": m.wn, "zeta": m.zeta}
+            if i in match:
+                p = theirs[match[i]]
+                row["paper"] = {"name": p["name"], "real": p["eigenvalue"].real,
+                                "imag": p["eigenvalue"].imag, "wn": p["wn"], "zeta": p["zeta"]}
+            out.append(row)
+    return {"trim": tr.summary(), "modes": out, "matrix_error": err,
+            "matrices": {k: v.tolist() for k, v in ours.items()}}
+
+
+def cmd_modes(args) -> int:
+    rep = modes_report(_model(args.vehicle))
+    if args.json:
+        print(json.dumps({"modes": rep["modes"], "matrix_error": rep["matrix_error"], "trim": rep["trim"]},
+                         indent=2))
+        return 0
+    print(f"{'block':13s} {'mode':18s} {'eigenvalue':>22s} {'wn':>8s} {'zeta':>7s}   |  paper")
+    for m in rep["modes"]:
+        ev = f"{m['real']:.4g} {'+' if m['imag'] >= 0 else '-'} {abs(m['imag']):.4g}i"
+        p = m.get("paper")
+        ps = ""
+        if p:
+            pev = f"{p['real']:.4g} {'+' if p['imag'] >= 0 else '-'} {abs(p['imag']):.4g}i"
+            ps = f"{pev:>18s} {p['wn']:8.4g} {p['zeta']:7.3g}"
+        print(f"{m['block']:13s} {m['name']:18s} {ev:>22s} {m['wn']:8.4g} {m['zeta']:7.3g}   | {ps}")
+    print("\nnormalised difference from Appendix 2, ||M - M_paper||_F / ||M_paper||_F:")
+    for k, v in rep["matrix_error"].items():
+        print(f"  {k:7s} {v:.4f}")
+    if args.matrices:
+        np.set_printoptions(precision=5, suppress=True, linewidth=140)
+        for k, v in rep["matrices"].items():
+            print(f"\n{k} =\n{np.array(v)}")
+    return 0
+
+
+# --- simulate ------------------------------------------------------------------
+def cmd_simulate(args) -> int:
+    from . import openloop
+
+    model = _model(args.vehicle)
+    inputs = None
+    if args.input:
+        try:
+            inputs = openloop.read_input_csv(args.input)
+        except ValueError as exc:
+            raise CliError(str(exc)) from None
+    elif args.maneuver not in openloop.MANEUVERS:
+        raise CliError(f"unknown manoeuvre {args.maneuver!r} (known: {', '.join(openloop.MANEUVERS)})")
+    try:
+        names, rows = openloop.simulate(model, args.duration, args.maneuver, inputs,
+                                        output_rate_hz=args.rate, alt_msl_m=args.alt)
+    except RuntimeError as exc:
+        raise CliError(str(exc)) from None
+    openloop.write_csv(args.out, names, rows)
+    print(f"wrote {args.out} ({len(rows)} rows, {len(names)} columns)")
+    if args.plot:
+        openloop.plot(args.plot, names, rows, title=f"{model.vehicle.name}: "
+                      f"{'input ' + args.input if args.input else args.maneuver}")
+        print(f"wrote {args.plot}")
+    return 0
+
+
+# --- calibrate -----------------------------------------------------------------
+def cmd_calibrate(args) -> int:
+    from .calibrate import calibrate
+    from .schema import SchemaError
+    from .vehicle import VEHICLE_DIR, dump_vehicle, load_vehicle
+
+    try:
+        initial = load_vehicle(args.initial)
+    except SchemaError as exc:
+        raise CliError(str(exc)) from None
+    veh, report = calibrate(initial, max_nfev=args.max_nfev)
+    veh = veh.replace(name=args.name, description=(
+        "Manned paraglider of Ochi & Watanabe (2011), calibrated to the published trim, Table 1 and "
+        "Appendix 2 by `ppg-sitl calibrate`"))
+    out = Path(args.out) if args.out else VEHICLE_DIR / f"{args.name}.yaml"
+    dump_vehicle(veh, out, header=f"# written by `ppg-sitl calibrate` from {Path(args.initial).name}")
+    for st in report["stages"]:
+        print(f"stage eigen_tol={st['eigen_tol']}: cost {st['cost']:.6g} after {st['nfev']} evaluations")
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_vehicles(args) -> int:
+    from .vehicle import list_vehicles
+
+    for name in list_vehicles():
+        print(name)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .vehicle import VEHICLE_DIR
+
+    p = argparse.ArgumentParser(prog="ppg-sitl", description="UAV powered paraglider SITL (Ochi & Watanabe 2011)")
+    sub = p.add_subparsers(dest="verb", required=True)
+
+    try:
+        from .cli_run import add_run_parser
+        add_run_parser(sub)
+    except ImportError:  # pragma: no cover - the run verb is optional while it is being built
+        pass
+
+    t = sub.add_parser("trim", help="steady glide (default), level flight (--airspeed) or turn (--delta-r)")
+    t.add_argument("--vehicle", default="default")
+    t.add_argument("--airspeed", type=_finite(positive=True), help="powered level flight at this airspeed, m/s")
+    t.add_argument("--delta-r", type=_finite(), help="steady turn with this differential brake")
+    t.add_argument("--alt", type=_finite(), default=0.0, help="altitude MSL, m (default 0)")
+    t.add_argument("--json", action="store_true")
+    t.set_defaults(func=cmd_trim)
+
+    m = sub.add_parser("modes", help="eigenvalues and matrices beside the paper's")
+    m.add_argument("--vehicle", default="default")
+    m.add_argument("--json", action="store_true")
+    m.add_argument("--matrices", action="store_true", help="also print A, B, T")
+    m.set_defaults(func=cmd_modes)
+
+    s = sub.add_parser("simulate", help="open-loop run from the glide trim")
+    s.add_argument("--vehicle", default="default")
+    s.add_argument("--maneuver", default="differential-impulse",
+                   help="collective-impulse, differential-impulse, differential-wave, left-step, none")
+    s.add_argument("--input", help="CSV with columns t, thrust_N, delta_left, delta_right")
+    s.add_argument("--duration", type=_finite(positive=True), default=20.0, help="s (default 20)")
+    s.add_argument("--rate", type=_finite(positive=True), default=50.0, help="output rate, Hz (default 50)")
+    s.add_argument("--alt", type=_finite(), default=1000.0, help="altitude MSL, m (default 1000)")
+    s.add_argument("--out", default="simulate.csv")
+    s.add_argument("--plot", help="write a PNG of the response")
+    s.set_defaults(func=cmd_simulate)
+
+    c = sub.add_parser("calibrate", help="fit the default vehicle to the paper's figures")
+    c.add_argument("--initial", default=str(VEHICLE_DIR / "calibration" / "default_initial.yaml"))
+    c.add_argument("--name", default="default")
+    c.add_argument("--out", help="output YAML (default: the package's vehicles/NAME.yaml)")
+    c.add_argument("--max-nfev", type=int, default=1500)
+    c.set_defaults(func=cmd_calibrate)
+
+    v = sub.add_parser("vehicles", help="list the bundled vehicles")
+    v.set_defaults(func=cmd_vehicles)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except CliError as exc:
+        print(f"ppg-sitl {args.verb}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
