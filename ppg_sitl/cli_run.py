@@ -59,7 +59,9 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     h = ",".join(f"{v:g}" for v in DEFAULT_HOME)
     p.add_argument("--vehicle", default="default", help="bundled vehicle name or a YAML file (default: default)")
     p.add_argument("--home", type=_home, default=DEFAULT_HOME,
-                   help=f"start point LAT,LON,ALT_MSL,HEADING, airborne in trimmed flight (default {h})")
+                   help=f"home LAT,LON,GROUND_ALT_MSL,HEADING; the vehicle starts --start-agl above it "
+                        f"in trimmed flight on that heading (default {h})")
+    p.add_argument("--start-agl", type=float, default=150.0, help="start height above home, m (default 150)")
     p.add_argument("--instance", "-I", type=int, default=0,
                    help=f"instance N: system id N+1, API port {API_PORT_BASE}+N (default 0)")
     p.add_argument("--speedup", type=_speedup, default=1.0, help="N x real time, or 'max' for lock-step as fast as possible")
@@ -103,7 +105,8 @@ def config_from_args(args):
         speedup=args.speedup, gcs=("127.0.0.1", args.gcs_port) if args.gcs_port > 0 else None,
         api=api, outs=list(args.out), log_dir=args.log_dir, tlog=not args.no_tlog,
         truth_log=args.truth_log, autopilot=None if args.no_autopilot else args.autopilot,
-        mav_type=args.mav_type, duration_s=args.duration, sim=args.sim)
+        mav_type=args.mav_type, duration_s=args.duration, sim=args.sim,
+        start_agl_m=args.start_agl)
     if args.api_port == 0:
         cfg.api = ("127.0.0.1", 0)  # marker: no API endpoint
     return cfg

@@ -49,7 +49,7 @@ from .mavlink.telemetry import StreamScheduler, statustext_msgs
 M = mavlink
 log = logging.getLogger("ppg_sitl.process")
 
-DEFAULT_HOME = (47.397742, 8.545594, 800.0, 0.0)  #: lat, lon, alt MSL (airborne), heading
+DEFAULT_HOME = (47.397742, 8.545594, 488.0, 0.0)  #: lat, lon, ground elevation MSL, heading
 GCS_PORT = 14550
 API_PORT_BASE = 14540
 LATE_S = 0.002
@@ -58,6 +58,7 @@ CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_M
 #: PX4-layout custom_mode: main mode << 16 | sub mode << 24 (MANUAL = 1)
 CUSTOM_MODE_MANUAL = 1 << 16
 MAX_DATAGRAMS_PER_TICK = 24
+GPS_FEED_HZ = 50.0
 
 
 @dataclass
@@ -77,6 +78,7 @@ class SitlConfig:
     mav_type: int = M.MAV_TYPE_PARAFOIL
     duration_s: float | None = None  #: stop after this much simulated time
     sim: str = "model"  #: "model" (ppg_sitl.sim) or "fake" (kinematic stand-in)
+    start_agl_m: float = 150.0  #: start height above home ground, in trimmed glide
 
     @property
     def sysid(self) -> int:
@@ -115,10 +117,15 @@ class VehicleProcess:
         self.mav_type = cfg.mav_type
         if sim is None:
             if cfg.sim == "fake":
-                from .mavlink.fakesim import FakeSimulation as Sim
+                from .mavlink.fakesim import FakeSimulation
+
+                sim = FakeSimulation(self.vehicle, home=tuple(cfg.home), seed=cfg.seed,
+                                     ground_depth_m=cfg.start_agl_m)
             else:
-                from .sim import Simulation as Sim
-            sim = Sim(self.vehicle, home=tuple(cfg.home), seed=cfg.seed)
+                from .sim import Simulation
+
+                sim = Simulation(self.vehicle, home=tuple(cfg.home), start_agl_m=cfg.start_agl_m,
+                                 seed=cfg.seed)
         self.sim = sim
         self.dt = float(sim.dt)
         self.k = 0  #: process steps (the process clock is k * dt)
@@ -178,8 +185,9 @@ class VehicleProcess:
         self.inbox: deque = deque(maxlen=2000)
 
         # sensors
-        self.gps_interval = 1.0 / self.vehicle.sensors.gps_rate_hz
-        self._next_gps = 0.0
+        # the GPS model buffers truth for its latency and decides when a fix is due;
+        # it is fed at GPS_FEED_HZ (truth is costly) and returns a fix when one is due
+        self._gps_every = max(1, int(round(1.0 / (GPS_FEED_HZ * self.dt))))
         self.imu_sample = None
         self.gps_sample = None
         self._truth = None
@@ -233,7 +241,9 @@ class VehicleProcess:
         self.event(text, M.MAV_SEVERITY_WARNING)
 
     def set_gps_rate(self, hz: float) -> None:
-        self.gps_interval = 1.0 / hz
+        if hasattr(self.sim.sensors, "gps_rate_hz"):
+            self.sim.sensors.gps_rate_hz = float(hz)
+        self._gps_every = max(1, int(round(1.0 / (max(GPS_FEED_HZ, 2 * hz) * self.dt))))
 
     # ---------------------------------------------------------------- commands
     def _register_commands(self) -> None:
@@ -652,15 +662,14 @@ class VehicleProcess:
         if self.failed:
             self._telemetry()
             return
-        if self.t + 1e-9 >= self._next_gps:
-            self._next_gps += self.gps_interval
-            if self._next_gps < self.t:
-                self._next_gps = self.t + self.gps_interval
+        if self.k % self._gps_every == 0:
             try:
-                self.gps_sample = self.sim.sensors.gps(self.truth())
+                g = self.sim.sensors.gps(self.truth())
             except Exception as exc:  # noqa: BLE001
                 log.debug("gps sample failed: %s", exc)
-                self.gps_sample = None
+                g = None
+            if g is not None:
+                self.gps_sample = g
         if self._truth_csv is not None:
             self._write_truth()
         self._telemetry()
@@ -701,8 +710,8 @@ class VehicleProcess:
         sleep = time.sleep
         wall0 = perf()
         late_hist = [0, 0]  # on time, late
-        self.event(f"ppg-sitl {self.vehicle.name} sysid {self.sysid} speedup "
-                   f"{'max' if not realtime else f'{speed:g}'} physics {1 / self.dt:.0f} Hz")
+        self.event(f"ppg-sitl {self.vehicle.name[:12]} id {self.sysid} x{'max' if not realtime else f'{speed:g}'}"
+                   f" {1 / self.dt:.0f} Hz")
         try:
             while not stop["flag"]:
                 if end_k is not None and self.k >= end_k:

@@ -167,7 +167,7 @@ def test_rc_override_right_brake_turns_right(sim):
 
     if sim == "model" and not HAVE_MODEL:
         pytest.skip("ppg_sitl.sim not available")
-    with SitlVehicle("--speedup", "10", sim=sim) as v:
+    with SitlVehicle("--speedup", "10" if sim == "fake" else "max", sim=sim) as v:
         assert v.wait_heartbeat(30)
         v.set_interval(M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION, 5)
         hdg = []
@@ -226,8 +226,13 @@ def test_external_autopilot_servo_outputs_fly_and_failsafe():
         assert hud is not None and v.alive()
 
 
-def test_touchdown_reported_and_landed_state():
-    with SitlVehicle("--speedup", "max", sim="fake") as v:
+@pytest.mark.parametrize("sim", ["fake", "model"])
+def test_touchdown_reported_and_landed_state(sim):
+    from ppg_sitl.mavlink.testing import HAVE_MODEL
+
+    if sim == "model" and not HAVE_MODEL:
+        pytest.skip("ppg_sitl.sim not available")
+    with SitlVehicle("--speedup", "max", "--start-agl", "12", sim=sim) as v:
         st = v.recv("STATUSTEXT", 30, cond=lambda m: m.text.startswith("Touchdown"))
         assert st is not None
         assert "vertical" in st.text and "horizontal" in st.text
@@ -237,8 +242,14 @@ def test_touchdown_reported_and_landed_state():
         assert hb is not None
 
 
-def test_failures_injected_by_parameter(tmp_path):
-    with SitlVehicle("--speedup", "10", "--truth-log", sim="fake", log_dir=tmp_path) as v:
+@pytest.mark.parametrize("sim", ["fake", "model"])
+def test_failures_injected_by_parameter(tmp_path, sim):
+    from ppg_sitl.mavlink.testing import HAVE_MODEL
+
+    if sim == "model" and not HAVE_MODEL:
+        pytest.skip("ppg_sitl.sim not available")
+    with SitlVehicle("--speedup", "10" if sim == "fake" else "max", "--truth-log", sim=sim,
+                     log_dir=tmp_path) as v:
         assert v.wait_heartbeat()
         assert v.recv("GPS_RAW_INT", 3, cond=lambda m: m.fix_type >= 3)
         assert v.set_param("SIM_GPS_DISABLE", 1).param_value == 1

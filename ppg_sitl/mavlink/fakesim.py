@@ -63,7 +63,9 @@ class _Sensors:
     def gps(self, tr: Truth):
         home = self.home
         if not self.gps_enabled:
-            return None
+            return SimpleNamespace(lat_deg=0.0, lon_deg=0.0, alt_msl_m=0.0, vel_ned=np.zeros(3),
+                                   ground_speed_m_s=0.0, course_deg=0.0, fix_type=0, satellites=0,
+                                   eph_m=99.99, epv_m=99.99, time_usec=int(tr.t * 1e6))
         from ..geo import ned_to_geodetic
         lat, lon, alt = ned_to_geodetic(home[0], home[1], home[2], tr.pos_ned)
         v = tr.vel_ned

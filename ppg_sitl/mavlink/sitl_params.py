@@ -94,7 +94,9 @@ def build_param_defs(p) -> list[ParamDef]:
         lambda x: _setattr_any(sens, ("gps_vel_noise_m_s", "vel_noise_m_s"), x), "m/s")
     add("SIM_GPS_LAG_MS", s.gps_latency_s * 1000, 0, 2000, "GPS latency",
         lambda x: _setattr_any(sens, ("gps_latency_s", "latency_s"), x / 1000.0), "ms")
-    add("SIM_GPS_RATE", s.gps_rate_hz, 1, 50, "GPS sample rate", lambda x: p.set_gps_rate(x), "Hz")
+    add("SIM_GPS_RATE", s.gps_rate_hz, 1, 20, "GPS sample rate", lambda x: p.set_gps_rate(x), "Hz")
+    add("SIM_TEMP_RND", getattr(s, "temperature_noise_K", 0.05), 0, 10, "temperature noise",
+        lambda x: _setattr_any(sens, ("temperature_noise_K",), x), "K")
 
     # -- failures ----------------------------------------------------------------
     flag("SIM_ENGINE_FAIL", "1: the motor gives no thrust", lambda b: setattr(act.motor, "failed", b))
