@@ -55,22 +55,19 @@ def air_angles(v_r: np.ndarray) -> tuple[float, float, float]:
 
 
 @njit(cache=True)
-def canopy_aero(v_r: np.ndarray, omega_c: np.ndarray, rho: float, delta_e: float, delta_r: float,
-                P: np.ndarray):
-    """Canopy aerodynamic loads in Sigma_c about the canopy CG.
+def canopy_aero_t(v_r, omega_c, rho: float, delta_e: float, delta_r: float, P: np.ndarray):
+    """Canopy aerodynamic loads in Sigma_c about the canopy CG, allocation-free.
 
-    Returns ``(F_A0, F_delta, M_AD, M_delta, A_alphad)``: the clean-canopy force
-    (N) and moment (N m), the brake force and moment (F_cdelta, M_cdelta), and
-    the 3x3 alpha-dot matrix (N per m/s^2).
+    ``v_r`` and ``omega_c`` are 3-sequences (tuples or arrays).  Returns
+    ``(F_A0, F_delta, M_AD, M_delta, A_alphad)`` as 3-tuples and a row-major
+    9-tuple; see :func:`canopy_aero`.
     """
-    F0 = np.zeros(3)
-    Fd = np.zeros(3)
-    M0 = np.zeros(3)
-    Md = np.zeros(3)
-    Aad = np.zeros((3, 3))
-    V, alpha, beta = air_angles(v_r)
+    z3 = (0.0, 0.0, 0.0)
+    V = math.sqrt(v_r[0] ** 2 + v_r[1] ** 2 + v_r[2] ** 2)
     if V < V_MIN:
-        return F0, Fd, M0, Md, Aad
+        return z3, z3, z3, z3, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    alpha = math.atan2(v_r[2], v_r[0])
+    beta = math.asin(min(1.0, max(-1.0, v_r[1] / V)))
     b = P[k.SPAN]
     c = P[k.CHORD]
     qS = 0.5 * rho * V * V * P[k.S_REF]
@@ -87,40 +84,58 @@ def canopy_aero(v_r: np.ndarray, omega_c: np.ndarray, rho: float, delta_e: float
     Cl = P[k.ClB] * beta + P[k.ClP] * ph + P[k.ClR] * rh
     Cm = P[k.CM0] + P[k.CMA] * alpha + P[k.CMQ] * qh
     Cn = P[k.CNB] * beta + P[k.CNP] * ph + P[k.CNR] * rh
-    F0[0] = qS * (CL * eL0 - CD * vx)
-    F0[1] = qS * (-CD * vy + CY)
-    F0[2] = qS * (CL * eL2 - CD * vz)
-    M0[0] = qS * b * Cl
-    M0[1] = qS * c * Cm
-    M0[2] = qS * b * Cn
+    F0 = (qS * (CL * eL0 - CD * vx), qS * (-CD * vy + CY), qS * (CL * eL2 - CD * vz))
+    M0 = (qS * b * Cl, qS * c * Cm, qS * b * Cn)
 
     CLd = P[k.CLDE] * delta_e
     CDd = P[k.CDDE] * delta_e
-    Fd[0] = qS * (CLd * eL0 - CDd * vx)
-    Fd[1] = qS * (-CDd * vy + P[k.CYDR] * delta_r)
-    Fd[2] = qS * (CLd * eL2 - CDd * vz)
-    Md[0] = qS * b * P[k.ClDR] * delta_r
-    Md[1] = qS * c * P[k.CMDE] * delta_e
-    Md[2] = qS * b * P[k.CNDR] * delta_r
+    Fd = (qS * (CLd * eL0 - CDd * vx),
+          qS * (-CDd * vy + P[k.CYDR] * delta_r),
+          qS * (CLd * eL2 - CDd * vz))
+    Md = (qS * b * P[k.ClDR] * delta_r, qS * c * P[k.CMDE] * delta_e, qS * b * P[k.CNDR] * delta_r)
 
     uw2 = v_r[0] ** 2 + v_r[2] ** 2
     if uw2 > 1e-9:
         gain = qS * P[k.CLAD] * c / (2.0 * V) / uw2
         # alpha_dot = (u w_dot - w u_dot) / (u^2 + w^2)
-        Aad[0, 0] = gain * eL0 * (-v_r[2])
-        Aad[0, 2] = gain * eL0 * v_r[0]
-        Aad[2, 0] = gain * eL2 * (-v_r[2])
-        Aad[2, 2] = gain * eL2 * v_r[0]
+        Aad = (gain * eL0 * (-v_r[2]), 0.0, gain * eL0 * v_r[0],
+               0.0, 0.0, 0.0,
+               gain * eL2 * (-v_r[2]), 0.0, gain * eL2 * v_r[0])
+    else:
+        Aad = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     return F0, Fd, M0, Md, Aad
+
+
+@njit(cache=True)
+def _arr(t) -> np.ndarray:
+    out = np.empty(len(t))
+    for i in range(len(t)):
+        out[i] = t[i]
+    return out
+
+
+@njit(cache=True)
+def canopy_aero(v_r: np.ndarray, omega_c: np.ndarray, rho: float, delta_e: float, delta_r: float,
+                P: np.ndarray):
+    """Canopy aerodynamic loads in Sigma_c about the canopy CG.
+
+    Returns ``(F_A0, F_delta, M_AD, M_delta, A_alphad)``: the clean-canopy force
+    (N) and moment (N m), the brake force and moment (F_cdelta, M_cdelta), and
+    the 3x3 alpha-dot matrix (N per m/s^2).
+    """
+    F0, Fd, M0, Md, Aad = canopy_aero_t(v_r, omega_c, rho, delta_e, delta_r, P)
+    return _arr(F0), _arr(Fd), _arr(M0), _arr(Md), _arr(Aad).reshape((3, 3))
+
+
+@njit(cache=True)
+def payload_drag_t(v_pr, rho: float, P: np.ndarray):
+    """F_pA as a 3-tuple (see :func:`payload_drag`)."""
+    V = math.sqrt(v_pr[0] ** 2 + v_pr[1] ** 2 + v_pr[2] ** 2)
+    f = -0.5 * rho * P[k.CDS_P] * V
+    return (f * v_pr[0], f * v_pr[1], f * v_pr[2])
 
 
 @njit(cache=True)
 def payload_drag(v_pr: np.ndarray, rho: float, P: np.ndarray) -> np.ndarray:
     """F_pA: quadratic drag of the payload on its air-relative velocity (same frame as v_pr)."""
-    V = math.sqrt(v_pr[0] ** 2 + v_pr[1] ** 2 + v_pr[2] ** 2)
-    f = -0.5 * rho * P[k.CDS_P] * V
-    out = np.empty(3)
-    out[0] = f * v_pr[0]
-    out[1] = f * v_pr[1]
-    out[2] = f * v_pr[2]
-    return out
+    return _arr(payload_drag_t(v_pr, rho, P))

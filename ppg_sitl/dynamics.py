@@ -29,6 +29,17 @@ Extensions hook in through ``extra``: a 12-vector of additional loads,
 ``[F_c (Sigma_c), M_c (Sigma_c), F_p (Sigma_c), M_p (Sigma_p)]``, added to the
 canopy and payload balances before the tensions are eliminated (used for
 effects the paper does not model; zero for the paper's model).
+
+Two paths compute the same equations:
+
+* the reference path, :func:`body_terms` -> :func:`eom` (and :func:`tensions`),
+  builds every matrix of the paper with numpy arrays, term by term;
+* the fast path, :func:`derivatives`, used by the integrators, evaluates the
+  same terms with 3-tuples and 9-tuples (no heap allocation, see
+  :mod:`ppg_sitl.frames`) into one 12x8 stack of body rows, forms eq. (29),
+  (34) and (28) from it and solves the 8x8 system by Gaussian elimination.
+
+``tests/test_dynamics_regression.py`` checks that both agree to round-off.
 """
 
 from __future__ import annotations
@@ -39,8 +50,32 @@ import numpy as np
 from numba import njit
 
 from . import packing as k
-from .aero import canopy_aero, payload_drag
-from .frames import C_bn, T_pc, cross, dT_pc, euler_rates, skew
+from .aero import canopy_aero, canopy_aero_t, payload_drag, payload_drag_t
+from .frames import (
+    C_bn,
+    C_bn_t,
+    T_pc,
+    T_pc_t,
+    cross,
+    dT_pc,
+    dT_pc_t,
+    euler_rates,
+    euler_rates_t,
+    m3,
+    m_add,
+    m_col,
+    m_mt,
+    m_scale,
+    m_v,
+    mt_v,
+    skew,
+    skew_t,
+    v3,
+    v_add,
+    v_cross,
+    v_scale,
+    v_sub,
+)
 
 # state indices
 IU, IV, IW, IP, IQ, IR, IQPC, IRPC, ITHPC, IPSPC, IPHI, ITHE, IPSI, IN, IE, ID = range(16)
@@ -275,20 +310,267 @@ def eom(X, u, env, P, extra):
     return E, F
 
 
+# --- fast path -----------------------------------------------------------------
+
+
+@njit(cache=True)
+def _put_block(B, i, j, M):
+    """B[i:i+3, j:j+3] = M (row-major 9-tuple)."""
+    for a in range(3):
+        for b in range(3):
+            B[i + a, j + b] = M[3 * a + b]
+
+
+@njit(cache=True)
+def _put_col(B, i, j, v):
+    """B[i:i+3, j] = v."""
+    B[i, j] = v[0]
+    B[i + 1, j] = v[1]
+    B[i + 2, j] = v[2]
+
+
+@njit(cache=True)
+def _put_vec(R, i, v):
+    """R[i:i+3] = v."""
+    R[i] = v[0]
+    R[i + 1] = v[1]
+    R[i + 2] = v[2]
+
+
+@njit(cache=True)
+def _am_block(P, r0, c0, dens):
+    """A 3x3 block of the apparent-mass matrix (eq. 9-11, 22) scaled to density, as a 9-tuple."""
+    i = k.A_AM + 6 * r0 + c0
+    return (P[i] * dens, P[i + 1] * dens, P[i + 2] * dens,
+            P[i + 6] * dens, P[i + 7] * dens, P[i + 8] * dens,
+            P[i + 12] * dens, P[i + 13] * dens, P[i + 14] * dens)
+
+
+@njit(cache=True)
+def body_rows(X, u, env, P, extra, B, R):
+    """The terms of :func:`body_terms` for the 8 dynamic columns, without allocation.
+
+    Fills ``B`` (12x8, zeroed by the caller) and ``R`` (12) with the stacked
+    body balances, B x_dot[0:8] = R + (line loads)::
+
+      rows 0-2   E_FpI, R_p               payload force, eq. (6)
+      rows 3-5   E_FcI, R_c               canopy force, eq. (12)
+      rows 6-8   E_MpI, M_p1 + M_pdmp     payload moment, eq. (20) with (19)
+      rows 9-11  E_McI, M_c1 + M_cdmp     canopy moment, eq. (27) with (26)
+
+    (columns 8-11 of the E blocks are zero) and returns T_pc as a 9-tuple.
+    """
+    V_c = v3(X, IU)
+    w_c = v3(X, IP)
+    q_pc = X[IQPC]
+    r_pc = X[IRPC]
+    th = X[ITHPC]
+    ps = X[IPSPC]
+    rho = env[0]
+    dens = rho / k.RHO0
+    g = P[k.GRAV]
+    m_c = P[k.M_C]
+    m_p = P[k.M_P]
+    A00 = rho * P[k.V_AIR]
+    J_c = m3(P, k.J_C)
+    J_p = m3(P, k.J_P)
+    A1 = _am_block(P, 0, 0, dens)
+    A2 = _am_block(P, 0, 3, dens)
+    A3 = _am_block(P, 3, 0, dens)
+    A4 = _am_block(P, 3, 3, dens)
+    l_c = P[k.L_C]
+    l_p = P[k.L_P]
+    delta_e = u[2] + u[1]
+    delta_r = u[2] - u[1]
+
+    # --- frames, wind ---------------------------------------------------
+    C_cn = C_bn_t(X[IPHI], X[ITHE], X[IPSI])  # T_Ic
+    W_c = m_v(C_cn, v3(env, 1))
+    W_c_dot = v_sub(m_v(C_cn, v3(env, 4)), v_cross(w_c, W_c))
+    V_r = v_sub(V_c, W_c)
+    g_c = v_scale(g, m_col(C_cn, 2))
+
+    # --- eq. (1)-(4): payload position, velocity, acceleration in Sigma_c ----
+    T = T_pc_t(th, ps)
+    st, ct = math.sin(th), math.cos(th)
+    sp, cp = math.sin(ps), math.cos(ps)
+    r = (l_p * st * cp, l_p * st * sp, l_p * ct + l_c)
+    r_th = (l_p * ct * cp, l_p * ct * sp, -l_p * st)     # dr/dtheta_pc  } K_pc2 of
+    r_ps = (-l_p * st * sp, l_p * st * cp, 0.0)          # dr/dpsi_pc    } eq. (43)
+    r_dot = v_add(v_scale(q_pc, r_th), v_scale(r_pc, r_ps))
+    r_tt = (-l_p * st * cp, -l_p * st * sp, -l_p * ct)
+    r_tp = (-l_p * ct * sp, l_p * ct * cp, 0.0)
+    r_pp = (-l_p * st * cp, -l_p * st * sp, 0.0)
+    Jdot_w = v_add(v_add(v_scale(q_pc * q_pc, r_tt), v_scale(2.0 * q_pc * r_pc, r_tp)),
+                   v_scale(r_pc * r_pc, r_pp))
+    L_cI1 = v_cross(w_c, V_c)
+    L_pI3 = v_add(v_add(Jdot_w, v_scale(2.0, v_cross(w_c, r_dot))),
+                  v_cross(w_c, v_cross(w_c, r)))
+    V_pc = v_add(v_add(V_c, v_cross(w_c, r)), r_dot)  # eq. (3)
+
+    # --- eq. (5)-(6): payload force balance --------------------------------
+    _put_block(B, 0, 0, (m_p, 0.0, 0.0, 0.0, m_p, 0.0, 0.0, 0.0, m_p))
+    _put_block(B, 0, 3, m_scale(-m_p, skew_t(r)))  # L_pI1 = -r^x
+    _put_col(B, 0, IQPC, v_scale(m_p, r_th))       # L_pI2
+    _put_col(B, 0, IRPC, v_scale(m_p, r_ps))
+    F_pA = payload_drag_t(v_sub(V_pc, W_c), rho, P)
+    F_pth = v_scale(u[0], m_col(T, 0))
+    R_p = v_add(v_sub(v_add(v_add(v_scale(m_p, g_c), F_pA), F_pth),
+                      v_scale(m_p, v_add(L_cI1, L_pI3))), v3(extra, 6))
+    _put_vec(R, 0, R_p)
+
+    # --- eq. (7)-(12): canopy force balance, apparent mass -----------------
+    F_A0, F_d, M_AD, M_d, A_ad = canopy_aero_t(V_r, w_c, rho, delta_e, delta_r, P)
+    P_am = v_add(m_v(A1, V_r), m_v(A2, w_c))
+    H_am = v_add(m_v(A3, V_r), m_v(A4, w_c))
+    # eq. (10): F_cAM = A1 V_r_dot + A2 w_dot + w x P_am, with V_r_dot = V_c_dot - W_c_dot
+    F_cAM0 = v_sub(v_cross(w_c, P_am), m_v(A1, W_c_dot))
+    # eq. (23): M_cAM = A3 V_r_dot + A4 w_dot + V_r x P_am + w x H_am
+    M_cAM0 = v_sub(v_add(v_cross(V_r, P_am), v_cross(w_c, H_am)), m_v(A3, W_c_dot))
+    m_ca = m_c + A00
+    _put_block(B, 3, 0, m_add(m_add(A1, m_scale(-1.0, A_ad)),
+                              (m_ca, 0.0, 0.0, 0.0, m_ca, 0.0, 0.0, 0.0, m_ca)))
+    _put_block(B, 3, 3, A2)
+    R_c = v_add(v_sub(v_sub(v_sub(v_add(v_add(v_scale(m_c, g_c), F_A0), F_d), F_cAM0),
+                            m_v(A_ad, W_c_dot)), v_scale(m_ca, L_cI1)), v3(extra, 0))
+    _put_vec(R, 3, R_c)
+
+    # --- eq. (13)-(20): payload moment balance (Sigma_p) --------------------
+    w_rel = (w_c[0], w_c[1], w_c[2] + r_pc)
+    w_p = mt_v(T, w_rel)
+    w_p = (w_p[0], w_p[1] + q_pc, w_p[2])          # eq. (15)
+    Tt, Tp = dT_pc_t(th, ps)
+    T_dot = m_add(m_scale(q_pc, Tt), m_scale(r_pc, Tp))
+    Om_p1 = mt_v(T_dot, w_rel)                      # Omega_p1 of eq. (16)
+    _put_block(B, 6, 3, m_mt(J_p, T))              # J_p T^T
+    # J_p Omega_p2, eq. (17): Omega_p2 = [[0, -s th], [1, 0], [0, c th]]
+    _put_col(B, 6, IQPC, m_col(J_p, 1))
+    _put_col(B, 6, IRPC, v_add(v_scale(-st, m_col(J_p, 0)), v_scale(ct, m_col(J_p, 2))))
+    M_pI1 = v_scale(-1.0, v_cross(w_p, m_v(J_p, w_p)))
+    M_p1 = v_add(v_sub(M_pI1, m_v(J_p, Om_p1)), v3(extra, 9))  # M_pA = 0
+    tau_m = P[k.K_M] * th + P[k.C_M] * q_pc
+    _put_vec(R, 6, (M_p1[0], M_p1[1] - tau_m, M_p1[2]))    # + M_pdmp, eq. (19)
+    M_cdmp = v_scale(tau_m, m_col(T, 1))                     # eq. (26)
+
+    # --- eq. (21)-(27): canopy moment balance (Sigma_c) ---------------------
+    _put_block(B, 9, 0, A3)
+    _put_block(B, 9, 3, m_add(J_c, A4))
+    M_c1 = v_add(v_sub(v_sub(v_add(M_AD, M_d), M_cAM0), v_cross(w_c, m_v(J_c, w_c))),
+                 v3(extra, 3))
+    _put_vec(R, 9, v_add(M_c1, M_cdmp))
+    return T
+
+
+@njit(cache=True)
+def derivatives_into(X, u, env, P, extra, Xd, B, R, A):
+    """:func:`derivatives` into caller-owned arrays: Xd (16), work B (12x8), R (12), A (8x9).
+
+    Forms the dynamic rows of eq. (35) exactly as :func:`eom` does, from the
+    stacked body rows of :func:`body_rows`, and solves them.
+    """
+    B[:, :] = 0.0
+    T = body_rows(X, u, env, P, extra, B, R)
+    th = X[ITHPC]
+    ps = X[IPSPC]
+    l_c = P[k.L_C]
+    l_p = P[k.L_P]
+    # A[:, 0:8] x_dot[0:8] = A[:, 8]
+    # eq. (29): total force, the line forces cancel
+    for i in range(3):
+        for j in range(8):
+            A[i, j] = B[i, j] + B[3 + i, j]
+        A[i, 8] = R[i] + R[3 + i]
+    # eq. (30)-(34): C_M1 [E_MpI; E_McI] + L_pc T^T E_FcI (collective tension from eq. 12).
+    # C_M1 row n = [c_n (payload moment, Sigma_p) | e_n (canopy moment, Sigma_c)]:
+    st, ct = math.sin(th), math.cos(th)
+    sp, cp = math.sin(ps), math.cos(ps)
+    # L_Tc = [L_pTc; L_cTc] of eq. (18), (25): L_pTc = l_p Jx, L_cTc = l_c Jx T_pc,
+    # Jx = [[0, 1, 0], [-1, 0, 0], [0, 0, 0]]; only the non-zero rows are needed:
+    # L_pc = C_M1 L_Tc (eq. 33) = c_n[0] l_p (0, 1, 0) + c_n[1] l_p (-1, 0, 0) + L_cTc[n_c]
+    for n in range(4):
+        if n == 0:
+            c0, c1, c2, nc = ct * cp, 0.0, st * cp, 0
+        elif n == 1:
+            c0, c1, c2, nc = ct * sp, 0.0, st * sp, 1
+        elif n == 2:
+            c0, c1, c2, nc = 0.0, 1.0, 0.0, -1
+        else:
+            c0, c1, c2, nc = -st, 0.0, ct, 2
+        # the canopy part e_n picks row nc of L_cTc = l_c (T row 1, -T row 0, 0)
+        if nc == 0:
+            lc = (l_c * T[3], l_c * T[4], l_c * T[5])
+        elif nc == 1:
+            lc = (-l_c * T[0], -l_c * T[1], -l_c * T[2])
+        else:
+            lc = (0.0, 0.0, 0.0)
+        L_pc = (lc[0] - c1 * l_p, lc[1] + c0 * l_p, lc[2])
+        LT = m_v(T, L_pc)               # (L_pc T^T)_n = T L_pc_n
+        for j in range(8):
+            s = c0 * B[6, j] + c1 * B[7, j] + c2 * B[8, j]
+            if nc >= 0:
+                s += B[9 + nc, j]
+            A[3 + n, j] = s + LT[0] * B[3, j] + LT[1] * B[4, j] + LT[2] * B[5, j]
+        s = c0 * R[6] + c1 * R[7] + c2 * R[8]
+        if nc >= 0:
+            s += R[9 + nc]
+        A[3 + n, 8] = s + LT[0] * R[3] + LT[1] * R[4] + LT[2] * R[5]
+    # C_M2 row with eq. (28): e3' M_cT = k F_cTZ psi_pc + c r_pc
+    kk = P[k.K_YAW] * ps
+    for j in range(8):
+        A[7, j] = B[11, j] - kk * B[5, j]
+    A[7, 8] = R[11] - kk * R[5] + P[k.C_YAW] * X[IRPC]
+    _solve_aug(A)
+    for i in range(8):
+        Xd[i] = A[i, 8]
+    # kinematics rows of eq. (35), psi_c and position
+    Xd[ITHPC] = X[IQPC]
+    Xd[IPSPC] = X[IRPC]
+    er = euler_rates_t(X[IPHI], X[ITHE], X[IP], X[IQ], X[IR])
+    Xd[IPHI] = er[0]
+    Xd[ITHE] = er[1]
+    Xd[IPSI] = er[2]
+    C_cn = C_bn_t(X[IPHI], X[ITHE], X[IPSI])
+    _put_vec(Xd, IN, mt_v(C_cn, v3(X, IU)))
+    return Xd
+
+
+@njit(cache=True)
+def _solve_aug(A):
+    """Solve the n x (n+1) augmented system [M | b] in place (partial pivoting); x ends in A[:, n]."""
+    n = A.shape[0]
+    for c in range(n):
+        p = c
+        big = abs(A[c, c])
+        for i in range(c + 1, n):
+            if abs(A[i, c]) > big:
+                big = abs(A[i, c])
+                p = i
+        if big == 0.0:
+            raise ZeroDivisionError("singular E(x) in derivatives")
+        if p != c:
+            for j in range(c, n + 1):
+                A[c, j], A[p, j] = A[p, j], A[c, j]
+        inv = 1.0 / A[c, c]
+        for i in range(c + 1, n):
+            f = A[i, c] * inv
+            if f != 0.0:
+                for j in range(c + 1, n + 1):
+                    A[i, j] -= f * A[c, j]
+    for c in range(n - 1, -1, -1):
+        s = A[c, n]
+        for j in range(c + 1, n):
+            s -= A[c, j] * A[j, n]
+        A[c, n] = s / A[c, c]
+
+
 @njit(cache=True)
 def derivatives(X, u, env, P, extra):
-    """X_dot for the 16-entry navigation state: eq. (35) plus psi_c and position kinematics."""
-    E, F = eom(X, u, env, P, extra)
-    Xd = np.empty(N_STATE)
-    # the last four columns of E's first eight rows are zero: solve the 8x8 block
-    a = np.linalg.solve(E[0:8, 0:8].copy(), F[0:8].copy())
-    Xd[0:8] = a
-    Xd[8:12] = F[8:12]
-    er = euler_rates(X[IPHI], X[ITHE], X[IP], X[IQ], X[IR])
-    Xd[IPSI] = er[2]
-    C_nc = C_bn(X[IPHI], X[ITHE], X[IPSI]).T.copy()
-    Xd[IN:ID + 1] = C_nc @ X[0:3]
-    return Xd
+    """X_dot for the 16-entry navigation state: eq. (35) plus psi_c and position kinematics.
+
+    The fast path (see the module docstring); :func:`eom` is the reference.
+    """
+    return derivatives_into(X, u, env, P, extra, np.empty(N_STATE), np.empty((12, 8)),
+                            np.empty(12), np.empty((8, 9)))
 
 
 @njit(cache=True)

@@ -21,7 +21,6 @@ import math
 import numpy as np
 from numba import njit
 
-
 # --- allocation-free forms --------------------------------------------------
 # The hot path (dynamics.derivatives) keeps 3-vectors as 3-tuples and 3x3
 # matrices as row-major 9-tuples, M = (M00, M01, M02, M10, ..., M22).  numba
