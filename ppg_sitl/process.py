@@ -672,9 +672,12 @@ class VehicleProcess:
                 self.gps_sample = g
         if self._truth_csv is not None:
             self._write_truth()
-        self._telemetry()
-        self.mission_proto.poll(self.t)
-        self.param_proto.pump(10)
+        if self.t + 1e-9 >= self.streams._earliest:
+            self._telemetry()
+        if self.k & 3 == 0:
+            self.mission_proto.poll(self.t)
+            if self.param_proto.pending:
+                self.param_proto.pump(20)
 
     def _write_truth(self) -> None:
         tr = self.truth()
@@ -708,10 +711,21 @@ class VehicleProcess:
         perf = time.perf_counter
         mono = time.monotonic
         sleep = time.sleep
-        wall0 = perf()
-        late_hist = [0, 0]  # on time, late
+        # t = 0: first GPS feed and telemetry (this also compiles what the first calls compile),
+        # then start the wall clock
         self.event(f"ppg-sitl {self.vehicle.name[:12]} id {self.sysid} x{'max' if not realtime else f'{speed:g}'}"
                    f" {1 / self.dt:.0f} Hz")
+        try:
+            self.gps_sample = self.sim.sensors.gps(self.truth()) or self.gps_sample
+        except Exception:  # noqa: BLE001
+            pass
+        self._telemetry()
+        import gc
+
+        gc.collect()
+        gc.freeze()  # nothing allocated so far is ever collected: shorter GC pauses
+        wall0 = perf()
+        late_hist = [0, 0]  # on time, late
         try:
             while not stop["flag"]:
                 if end_k is not None and self.k >= end_k:

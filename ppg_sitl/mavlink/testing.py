@@ -38,7 +38,7 @@ class SitlVehicle:
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}", source_system=255,
                                                source_component=190, dialect="common")
         self.sim = sim or ("model" if HAVE_MODEL else "fake")
-        cmd = [sys.executable, "-m", "ppg_sitl.cli_run", "--gcs-port", str(self.port), "--api-port", "0",
+        cmd = [sys.executable, "-m", "ppg_sitl.cli", "run", "--gcs-port", str(self.port), "--api-port", "0",
                "--sim", self.sim, "--instance", str(instance), "--no-autopilot"]
         if log_dir is not None:
             cmd += ["--log-dir", str(log_dir)]
