@@ -44,6 +44,7 @@ def test_heartbeat_type_rate_and_identity():
 def test_telemetry_set_at_rates_and_interval_control():
     with SitlVehicle("--speedup", "10", sim="fake") as v:
         assert v.wait_heartbeat()
+        v.mav.param_set_send(1, 1, b"SIM_WIND_SPD", float("nan"), 9)  # refused: a STATUSTEXT says why
         msgs = v.collect(2.0)  # ~20 s simulated
         by = {}
         for m in msgs:
