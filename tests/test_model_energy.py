@@ -1,4 +1,6 @@
-"""Conservation laws of the unforced two-body model with apparent mass.
+"""Invariants of the non-linear model: conservation laws and lateral symmetry.
+
+Conservation laws of the unforced two-body model with apparent mass:
 
 A vehicle built from the default with every aerodynamic coefficient, the
 payload drag, the joint springs and dampers (k, c, k_m, c_m) and the thrust
@@ -14,6 +16,10 @@ apparent mass carry no weight), is constant, and the total impulse of canopy,
 enclosed air, apparent mass and payload in NED changes only by the weight:
 horizontal components constant, vertical rate (m_c + m_p) g.  The kinetic
 terms are computed here from the state with our own kinematics (eq. 1, 3, 15).
+
+Symmetry: symmetric inputs (thrust, equal brakes) from the symmetric glide keep
+every lateral state exactly zero; a right brake turns right, a left brake left,
+with mirror-image responses.
 """
 
 from __future__ import annotations
@@ -142,3 +148,64 @@ def test_impulse_changes_only_by_weight(conservative):
     print(f"impulse: horizontal drift {horiz:.2e}, vertical error {vert:.2e} (scale {scale:.3e} N s)")
     assert horiz < 1e-6 * scale
     assert vert < 1e-6 * scale
+
+
+# --- symmetry of the full model ---------------------------------------------------
+LAT = [1, 3, 5, 7, 9, 10, 12, 14]       # v, p, r, r_pc, psi_pc, phi, psi, east
+LON = [0, 2, 4, 6, 8, 11, 13, 15]       # u, w, q, q_pc, theta_pc, theta, north, down
+
+
+def _schedule(rate_hz, duration, fn):
+    n = int(round(duration * rate_hz))
+    return np.array([fn(i / rate_hz) for i in range(n)], float), n
+
+
+def test_symmetric_inputs_keep_lateral_states_zero():
+    from ppg_sitl.trim import trim_glide
+
+    model = Model.load("default")
+    tr = trim_glide(model)
+    hz = model.vehicle.simulation.physics_rate_hz
+
+    def u(t):
+        thrust = 180.0 if t >= 1.0 else 0.0
+        b = 0.12 if 3.0 <= t < 8.0 else (0.05 if t >= 12.0 else 0.0)
+        return (thrust, b, b)
+
+    U, n = _schedule(hz, 20.0, u)
+    traj = rk4_run(tr.X, U, model.env(500.0), model.P, model.extra, 1.0 / hz, n)
+    assert np.all(np.isfinite(traj))
+    # the longitudinal motion is excited ...
+    assert np.ptp(traj[:, 11]) > np.radians(2) and np.ptp(traj[:, 0]) > 0.2
+    # ... the lateral one is not
+    lat = float(np.max(np.abs(traj[:, LAT])))
+    print(f"max |lateral state| under symmetric inputs: {lat:.1e}")
+    assert lat < 1e-12
+
+
+def _brake_step(model, side):
+    from ppg_sitl.trim import trim_glide
+
+    tr = trim_glide(model)
+    hz = model.vehicle.simulation.physics_rate_hz
+
+    def u(t):
+        on = 0.1 if t >= 2.0 else 0.0
+        return (0.0, on, 0.0) if side == "left" else (0.0, 0.0, on)
+
+    U, n = _schedule(hz, 20.0, u)
+    return rk4_run(tr.X, U, model.env(500.0), model.P, model.extra, 1.0 / hz, n)
+
+
+def test_brakes_turn_their_side_mirror_symmetric():
+    model = Model.load("default")
+    right = _brake_step(model, "right")
+    left = _brake_step(model, "left")
+    psi_r, psi_l = np.degrees(right[-1, 12]), np.degrees(left[-1, 12])
+    print(f"heading after 18 s of 0.1 brake: right {psi_r:.1f} deg, left {psi_l:.1f} deg")
+    assert psi_r > 30.0          # right brake: yaw to the right (heading increases)
+    assert psi_l < -30.0
+    assert right[-1, 10] > 0     # and bank to the right
+    scale = np.max(np.abs(right), axis=0) + 1e-9
+    np.testing.assert_allclose(left[:, LAT] / scale[LAT], -right[:, LAT] / scale[LAT], atol=1e-9)
+    np.testing.assert_allclose(left[:, LON] / scale[LON], right[:, LON] / scale[LON], atol=1e-9)
