@@ -1,0 +1,183 @@
+"""The default vehicle against the published figures of Ochi & Watanabe (2011).
+
+The numbers are copied here from the paper (section 4.1 trim, Table 1,
+Appendix 2) so that the test does not depend on the package's own copy of
+them (``ppg_sitl/reference/ochi_watanabe_2011.yaml``, checked against these
+numbers below).  The matrix bounds are the normalised Frobenius differences
+||M - M_paper||_F / ||M_paper||_F with some margin over today's values
+(A_long 0.049, B_long 0.002, A_lat 0.0013, B_lat 0.0011, T 1e-4).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ppg_sitl.linear import linearise, modes, split, split_T, state_transform
+from ppg_sitl.model import Model
+from ppg_sitl.trim import trim_glide
+
+# --- section 4.1: steady glide, no thrust, no brake --------------------------------
+TRIM = {"airspeed_m_s": 9.54, "alpha_deg": 15.1, "theta_c_deg": 3.45, "theta_pc_deg": -4.83}
+
+# --- Table 1 ------------------------------------------------------------------------
+OSCILLATORY = [  # (block, name, eigenvalue, wn, zeta)
+    ("longitudinal", "relative pitching", complex(-3.36, 1.97), 3.89, 0.863),
+    ("longitudinal", "canopy pitching", complex(-0.285, 0.941), 0.983, 0.290),
+    ("lateral", "relative yawing", complex(-0.150, 5.03), 5.03, 0.0297),
+    ("lateral", "Dutch roll", complex(-0.224, 0.721), 0.755, 0.297),
+]
+FIRST_ORDER = {"longitudinal": [-1.96, -0.557], "lateral": [-121.0, -1.35, 0.0]}
+
+# --- Appendix 2 ----------------------------------------------------------------------
+# longitudinal states [u_c w_c q_c theta_c q_pc theta_pc], inputs [F_pthX delta_e]
+A_LONG = np.array([
+    [-0.53697, 0.071012, 2.4840, -2.8799, -0.2382, 0.61035],
+    [-0.23140, -1.5516, 1.1585, -0.86154, 0.12228, 0.38697],
+    [0.02926, 0.19233, -0.98936, -1.0546, 0.38030, 0.66983],
+    [0, 0, 1, 0, 0, 0],
+    [0.29554, -1.4250, 2.8436, 1.0502, -6.7271, -15.844],
+    [0, 0, 0, 0, 1, 0],
+])
+B_LONG = np.array([
+    [1.2966e-3, -32.647],
+    [8.2210e-4, -18.646],
+    [1.4230e-3, 5.2030],
+    [0, 0],
+    [-1.2710e-3, -4.8906],
+    [0, 0],
+])
+T_LONG = np.array([
+    [0.99645, 0.084212, 6.8278, 0, 0.33200, -1.6954],
+    [-0.084212, 0.99645, -0.54898, 0, 0, 9.3928],
+    [0, 0, 1, 0, 1, 0],
+    [0, 0, 0, 1, 0, 1],
+    [0, 0, 0, 0, 1, 0],
+    [0, 0, 0, 0, 0, 1],
+])
+# lateral states [v_c p_c r_c phi_c r_pc psi_pc psi_c], input [delta_r]
+A_LAT = np.array([
+    [-0.19269, 2.2418, -3.2798, 1.1958, -5.8945e-4, -0.091265, 0],
+    [-0.019645, -0.062424, 0.77299, -1.1901, 9.7908e-4, 0.078414, 0],
+    [20.311, -152.59, -122.48, 2.5409e-4, 7.9074e-3, 0.64332, 0],
+    [0, 1, 0.060345, 0, 0, 0, 0],
+    [-20.339, 152.59, 123.07, -0.48119, -0.31324, -26.106, 0],
+    [0, 0, 0, 0, 1, 0, 0],
+    [0, 0, 1.0018, 0, 0, 0, 0],
+])
+B_LAT = np.array([[0.024676], [-0.0059881], [529.09], [0], [-529.04], [0], [0]])
+T_LAT = np.array([
+    [1, -6.8498, -0.027958, 0, -0.027958, -9.2167, 0],
+    [0, 0.99645, 0.084212, 0, 0.084212, 0, 0],
+    [0, -0.084212, 0.99645, 0, 0.99645, 0, 0],
+    [0, 0, 0, 0.99847, 0, 0.060252, 0],
+    [0, 0, 0, 0, 1, 0, 0],
+    [0, 0, 0, 0, 0, 1, 0],
+    [0, 0, 0, -0.084236, 0, 0.99674, 1],
+])
+PAPER = {"A_long": A_LONG, "B_long": B_LONG, "T_long": T_LONG,
+         "A_lat": A_LAT, "B_lat": B_LAT, "T_lat": T_LAT}
+BOUNDS = {"A_long": 0.06, "B_long": 0.01, "A_lat": 0.01, "B_lat": 0.01, "T_long": 0.002,
+          "T_lat": 0.002}
+
+
+@pytest.fixture(scope="module")
+def default():
+    model = Model.load("default")
+    tr = trim_glide(model)
+    A, B = linearise(model, tr.X, tr.u)
+    lon, lat = split(A, B)
+    Tl, Tt = split_T(state_transform(model, tr.X))
+    ours = {"A_long": lon.A, "B_long": lon.B, "T_long": Tl, "A_lat": lat.A, "B_lat": lat.B,
+            "T_lat": Tt}
+    return model, tr, lon, lat, ours
+
+
+def test_glide_trim_matches_section_4_1(default):
+    _, tr, _, _, _ = default
+    print(f"glide trim: V {tr.airspeed_m_s:.3f} m/s (paper 9.54), alpha {tr.alpha_deg:.3f} deg "
+          f"(15.1), theta_c {tr.theta_c_deg:.3f} deg (3.45), theta_pc {tr.theta_pc_deg:.3f} deg (-4.83)")
+    assert abs(tr.airspeed_m_s - TRIM["airspeed_m_s"]) < 0.05
+    assert abs(tr.alpha_deg - TRIM["alpha_deg"]) < 0.1
+    assert abs(tr.theta_c_deg - TRIM["theta_c_deg"]) < 0.1
+    assert abs(tr.theta_pc_deg - TRIM["theta_pc_deg"]) < 0.1
+
+
+def _eigs(lm):
+    return np.linalg.eigvals(lm.A)
+
+
+def test_oscillatory_modes_table_1(default):
+    _, _, lon, lat, _ = default
+    named = {(m.block, m.name): m for m in modes(lon, lat)}
+    for blk, name, lam, wn, zeta in OSCILLATORY:
+        ev = _eigs(lon if blk == "longitudinal" else lat)
+        ev = ev[ev.imag > 1e-9]
+        mine = ev[np.argmin(np.abs(ev - lam))]
+        wn_m = abs(mine)
+        z_m = -mine.real / wn_m
+        print(f"{blk:12s} {name:18s} {mine.real:+.4f} {mine.imag:+.4f}i  wn {wn_m:.4f} ({wn})  "
+              f"zeta {z_m:.4f} ({zeta})")
+        assert abs(wn_m - wn) < 0.05 * wn, name
+        assert abs(z_m - zeta) < 0.03, name
+        # and ppg_sitl.linear.modes gives it the paper's name
+        assert (blk, name) in named
+        assert abs(named[(blk, name)].eigenvalue - mine) < 1e-9
+
+
+def test_first_order_modes_table_1(default):
+    _, _, lon, lat, _ = default
+    for blk, lm in (("longitudinal", lon), ("lateral", lat)):
+        ev = _eigs(lm)
+        real = np.sort(ev[np.abs(ev.imag) < 1e-9].real)
+        ref = np.sort(FIRST_ORDER[blk])
+        print(f"{blk} first-order: {np.round(real, 4)} (paper {ref})")
+        assert len(real) == len(ref)
+        for mine, paper in zip(real, ref, strict=True):
+            if paper == 0.0:
+                assert abs(mine) < 1e-6      # heading: a pure integrator
+            else:
+                assert abs(mine - paper) < 0.1 * abs(paper)
+
+
+def test_appendix_2_matrices(default):
+    _, _, _, _, ours = default
+    errs = {}
+    for k, ref in PAPER.items():
+        assert ours[k].shape == ref.shape
+        errs[k] = float(np.linalg.norm(ours[k] - ref) / np.linalg.norm(ref))
+    print("||M - M_paper||_F / ||M_paper||_F: "
+          + ", ".join(f"{k} {v:.4f}" for k, v in errs.items()))
+    for k, v in errs.items():
+        assert v < BOUNDS[k], f"{k}: normalised difference {v:.4f} above {BOUNDS[k]}"
+
+
+def test_package_reference_copy_matches_paper():
+    """The package's transcription of the paper (used by calibrate and `modes`) matches ours."""
+    from ppg_sitl.paper import matrices, table1, trim_published
+
+    m = matrices()
+    for k, ref in PAPER.items():
+        np.testing.assert_array_equal(m[k], ref, err_msg=k)
+    t = trim_published()
+    assert (t["airspeed_m_s"], t["angle_of_attack_deg"], t["canopy_pitch_deg"],
+            t["relative_pitch_deg"]) == tuple(TRIM.values())
+    pub = {(p["block"], p["name"]): p for p in table1()}
+    for blk, name, lam, wn, zeta in OSCILLATORY:
+        p = pub[(blk, name)]
+        assert p["eigenvalue"] == lam and p["wn"] == wn and p["zeta"] == zeta
+    for blk, vals in FIRST_ORDER.items():
+        got = sorted(p["eigenvalue"].real for p in table1()
+                     if p["block"] == blk and p["name"] == "first-order")
+        assert got == sorted(vals)
+
+
+def test_paper_internal_consistency():
+    """The printed T and A_lat are consistent with the printed trim (kinematics of eq. 48-52)."""
+    th_pc = np.radians(TRIM["theta_pc_deg"])
+    th_c = np.radians(TRIM["theta_c_deg"])
+    assert T_LONG[0, 0] == pytest.approx(np.cos(th_pc), abs=2e-5)
+    assert A_LAT[3, 2] == pytest.approx(np.tan(th_c), abs=1e-4)
+    assert A_LAT[6, 2] == pytest.approx(1 / np.cos(th_c), abs=1e-4)
+    V = np.hypot(T_LONG[0, 5], T_LONG[1, 5])
+    assert V == pytest.approx(TRIM["airspeed_m_s"], abs=0.01)
