@@ -242,21 +242,24 @@ def joint_matrices(T, P):
 
 
 @njit(cache=True)
-def C_M1_matrix(th, ps):
-    """C_M1 of eq. (30): annihilates the differential tension, C_M1 [L_pTd; L_cTd] = 0."""
+def C_M1_t(th, ps):
+    """C_M1 of eq. (30) as four 6-tuples (rows)."""
     st, ct = math.sin(th), math.cos(th)
     sp, cp = math.sin(ps), math.cos(ps)
-    C = np.zeros((4, 6))
-    C[0, 0] = ct * cp
-    C[0, 2] = st * cp
-    C[0, 3] = 1.0
-    C[1, 0] = ct * sp
-    C[1, 2] = st * sp
-    C[1, 4] = 1.0
-    C[2, 1] = 1.0
-    C[3, 0] = -st
-    C[3, 2] = ct
-    C[3, 5] = 1.0
+    return ((ct * cp, 0.0, st * cp, 1.0, 0.0, 0.0),
+            (ct * sp, 0.0, st * sp, 0.0, 1.0, 0.0),
+            (0.0, 1.0, 0.0, 0.0, 0.0, 0.0),
+            (-st, 0.0, ct, 0.0, 0.0, 1.0))
+
+
+@njit(cache=True)
+def C_M1_matrix(th, ps):
+    """C_M1 of eq. (30): annihilates the differential tension, C_M1 [L_pTd; L_cTd] = 0."""
+    rows = C_M1_t(th, ps)
+    C = np.empty((4, 6))
+    for i in range(4):
+        for j in range(6):
+            C[i, j] = rows[i][j]
     return C
 
 
@@ -347,11 +350,11 @@ def _am_block(P, r0, c0, dens):
 
 
 @njit(cache=True)
-def body_rows(X, u, env, P, extra, B, R):
+def body_rows(X, u, env, P, extra, B):
     """The terms of :func:`body_terms` for the 8 dynamic columns, without allocation.
 
-    Fills ``B`` (12x8, zeroed by the caller) and ``R`` (12) with the stacked
-    body balances, B x_dot[0:8] = R + (line loads)::
+    Fills ``B`` (12x9, zeroed by the caller) with the stacked body balances as
+    an augmented matrix [E | R], B[:, 0:8] x_dot[0:8] = B[:, 8] + (line loads)::
 
       rows 0-2   E_FpI, R_p               payload force, eq. (6)
       rows 3-5   E_FcI, R_c               canopy force, eq. (12)
@@ -417,7 +420,7 @@ def body_rows(X, u, env, P, extra, B, R):
     F_pth = v_scale(u[0], m_col(T, 0))
     R_p = v_add(v_sub(v_add(v_add(v_scale(m_p, g_c), F_pA), F_pth),
                       v_scale(m_p, v_add(L_cI1, L_pI3))), v3(extra, 6))
-    _put_vec(R, 0, R_p)
+    _put_col(B, 0, 8, R_p)
 
     # --- eq. (7)-(12): canopy force balance, apparent mass -----------------
     F_A0, F_d, M_AD, M_d, A_ad = canopy_aero_t(V_r, w_c, rho, delta_e, delta_r, P)
@@ -433,7 +436,7 @@ def body_rows(X, u, env, P, extra, B, R):
     _put_block(B, 3, 3, A2)
     R_c = v_add(v_sub(v_sub(v_sub(v_add(v_add(v_scale(m_c, g_c), F_A0), F_d), F_cAM0),
                             m_v(A_ad, W_c_dot)), v_scale(m_ca, L_cI1)), v3(extra, 0))
-    _put_vec(R, 3, R_c)
+    _put_col(B, 3, 8, R_c)
 
     # --- eq. (13)-(20): payload moment balance (Sigma_p) --------------------
     w_rel = (w_c[0], w_c[1], w_c[2] + r_pc)
@@ -449,7 +452,7 @@ def body_rows(X, u, env, P, extra, B, R):
     M_pI1 = v_scale(-1.0, v_cross(w_p, m_v(J_p, w_p)))
     M_p1 = v_add(v_sub(M_pI1, m_v(J_p, Om_p1)), v3(extra, 9))  # M_pA = 0
     tau_m = P[k.K_M] * th + P[k.C_M] * q_pc
-    _put_vec(R, 6, (M_p1[0], M_p1[1] - tau_m, M_p1[2]))    # + M_pdmp, eq. (19)
+    _put_col(B, 6, 8, (M_p1[0], M_p1[1] - tau_m, M_p1[2]))    # + M_pdmp, eq. (19)
     M_cdmp = v_scale(tau_m, m_col(T, 1))                     # eq. (26)
 
     # --- eq. (21)-(27): canopy moment balance (Sigma_c) ---------------------
@@ -457,68 +460,50 @@ def body_rows(X, u, env, P, extra, B, R):
     _put_block(B, 9, 3, m_add(J_c, A4))
     M_c1 = v_add(v_sub(v_sub(v_add(M_AD, M_d), M_cAM0), v_cross(w_c, m_v(J_c, w_c))),
                  v3(extra, 3))
-    _put_vec(R, 9, v_add(M_c1, M_cdmp))
+    _put_col(B, 9, 8, v_add(M_c1, M_cdmp))
     return T
 
 
 @njit(cache=True)
-def derivatives_into(X, u, env, P, extra, Xd, B, R, A):
-    """:func:`derivatives` into caller-owned arrays: Xd (16), work B (12x8), R (12), A (8x9).
+def derivatives_into(X, u, env, P, extra, Xd, B, A):
+    """:func:`derivatives` into caller-owned arrays: Xd (16) and the work arrays B (12x9), A (8x9).
 
     Forms the dynamic rows of eq. (35) exactly as :func:`eom` does, from the
-    stacked body rows of :func:`body_rows`, and solves them.
+    stacked body rows of :func:`body_rows`, as the augmented matrix
+    A = [E | F] (rows 0-7, columns 0-7 and the right-hand side in column 8),
+    and solves them.
     """
     B[:, :] = 0.0
-    T = body_rows(X, u, env, P, extra, B, R)
-    th = X[ITHPC]
+    T = body_rows(X, u, env, P, extra, B)
     ps = X[IPSPC]
     l_c = P[k.L_C]
     l_p = P[k.L_P]
-    # A[:, 0:8] x_dot[0:8] = A[:, 8]
     # eq. (29): total force, the line forces cancel
     for i in range(3):
-        for j in range(8):
+        for j in range(9):
             A[i, j] = B[i, j] + B[3 + i, j]
-        A[i, 8] = R[i] + R[3 + i]
-    # eq. (30)-(34): C_M1 [E_MpI; E_McI] + L_pc T^T E_FcI (collective tension from eq. 12).
-    # C_M1 row n = [c_n (payload moment, Sigma_p) | e_n (canopy moment, Sigma_c)]:
-    st, ct = math.sin(th), math.cos(th)
-    sp, cp = math.sin(ps), math.cos(ps)
-    # L_Tc = [L_pTc; L_cTc] of eq. (18), (25): L_pTc = l_p Jx, L_cTc = l_c Jx T_pc,
-    # Jx = [[0, 1, 0], [-1, 0, 0], [0, 0, 0]]; only the non-zero rows are needed:
-    # L_pc = C_M1 L_Tc (eq. 33) = c_n[0] l_p (0, 1, 0) + c_n[1] l_p (-1, 0, 0) + L_cTc[n_c]
+    # eq. (30)-(34): rows 3-6 = C_M1 [E_MpI | M_p; E_McI | M_c] + L_pc T_pc^T [E_FcI | R_c],
+    # the collective tension taken from the canopy force eq. (12)
+    C1 = C_M1_t(X[ITHPC], ps)
+    # L_Tc = [L_pTc; L_cTc], eq. (18), (25): l_p Jx and l_c Jx T_pc, Jx = [[0, 1, 0], [-1, 0, 0], 0]
+    L_Tc = ((0.0, l_p, 0.0), (-l_p, 0.0, 0.0), (0.0, 0.0, 0.0),
+            v_scale(l_c, v3(T, 3)), v_scale(-l_c, v3(T, 0)), (0.0, 0.0, 0.0))
     for n in range(4):
-        if n == 0:
-            c0, c1, c2, nc = ct * cp, 0.0, st * cp, 0
-        elif n == 1:
-            c0, c1, c2, nc = ct * sp, 0.0, st * sp, 1
-        elif n == 2:
-            c0, c1, c2, nc = 0.0, 1.0, 0.0, -1
-        else:
-            c0, c1, c2, nc = -st, 0.0, ct, 2
-        # the canopy part e_n picks row nc of L_cTc = l_c (T row 1, -T row 0, 0)
-        if nc == 0:
-            lc = (l_c * T[3], l_c * T[4], l_c * T[5])
-        elif nc == 1:
-            lc = (-l_c * T[0], -l_c * T[1], -l_c * T[2])
-        else:
-            lc = (0.0, 0.0, 0.0)
-        L_pc = (lc[0] - c1 * l_p, lc[1] + c0 * l_p, lc[2])
-        LT = m_v(T, L_pc)               # (L_pc T^T)_n = T L_pc_n
-        for j in range(8):
-            s = c0 * B[6, j] + c1 * B[7, j] + c2 * B[8, j]
-            if nc >= 0:
-                s += B[9 + nc, j]
-            A[3 + n, j] = s + LT[0] * B[3, j] + LT[1] * B[4, j] + LT[2] * B[5, j]
-        s = c0 * R[6] + c1 * R[7] + c2 * R[8]
-        if nc >= 0:
-            s += R[9 + nc]
-        A[3 + n, 8] = s + LT[0] * R[3] + LT[1] * R[4] + LT[2] * R[5]
+        c = C1[n]
+        L_pc = (0.0, 0.0, 0.0)                  # row n of L_pc = C_M1 L_Tc, eq. (33)
+        for s in range(6):
+            L_pc = v_add(L_pc, v_scale(c[s], L_Tc[s]))
+        LT = m_v(T, L_pc)                       # row n of L_pc T_pc^T
+        for j in range(9):
+            acc = LT[0] * B[3, j] + LT[1] * B[4, j] + LT[2] * B[5, j]
+            for s in range(6):
+                acc += c[s] * B[6 + s, j]
+            A[3 + n, j] = acc
     # C_M2 row with eq. (28): e3' M_cT = k F_cTZ psi_pc + c r_pc
     kk = P[k.K_YAW] * ps
-    for j in range(8):
+    for j in range(9):
         A[7, j] = B[11, j] - kk * B[5, j]
-    A[7, 8] = R[11] - kk * R[5] + P[k.C_YAW] * X[IRPC]
+    A[7, 8] += P[k.C_YAW] * X[IRPC]
     _solve_aug(A)
     for i in range(8):
         Xd[i] = A[i, 8]
@@ -569,8 +554,8 @@ def derivatives(X, u, env, P, extra):
 
     The fast path (see the module docstring); :func:`eom` is the reference.
     """
-    return derivatives_into(X, u, env, P, extra, np.empty(N_STATE), np.empty((12, 8)),
-                            np.empty(12), np.empty((8, 9)))
+    return derivatives_into(X, u, env, P, extra, np.empty(N_STATE), np.empty((12, 9)),
+                            np.empty((8, 9)))
 
 
 @njit(cache=True)

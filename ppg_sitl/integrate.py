@@ -21,25 +21,24 @@ from .dynamics import N_STATE, derivatives_into
 def rk4_work():
     """Scratch arrays for :func:`rk4_step_into`: stage derivatives K (4x16), stage state (16),
     and the work arrays of :func:`~ppg_sitl.dynamics.derivatives_into`."""
-    return (np.empty((4, N_STATE)), np.empty(N_STATE), np.empty((12, 8)), np.empty(12),
-            np.empty((8, 9)))
+    return np.empty((4, N_STATE)), np.empty(N_STATE), np.empty((12, 9)), np.empty((8, 9))
 
 
 @njit(cache=True)
 def rk4_step_into(X, u, env, P, extra, h, out, work):
     """One classic RK4 step of length h from X into ``out`` (may be X itself), no allocation."""
-    K, Xs, B, R, A = work
+    K, Xs, B, A = work
     n = X.shape[0]
-    derivatives_into(X, u, env, P, extra, K[0], B, R, A)
+    derivatives_into(X, u, env, P, extra, K[0], B, A)
     for i in range(n):
         Xs[i] = X[i] + 0.5 * h * K[0, i]
-    derivatives_into(Xs, u, env, P, extra, K[1], B, R, A)
+    derivatives_into(Xs, u, env, P, extra, K[1], B, A)
     for i in range(n):
         Xs[i] = X[i] + 0.5 * h * K[1, i]
-    derivatives_into(Xs, u, env, P, extra, K[2], B, R, A)
+    derivatives_into(Xs, u, env, P, extra, K[2], B, A)
     for i in range(n):
         Xs[i] = X[i] + h * K[2, i]
-    derivatives_into(Xs, u, env, P, extra, K[3], B, R, A)
+    derivatives_into(Xs, u, env, P, extra, K[3], B, A)
     c = h / 6.0
     for i in range(n):
         out[i] = X[i] + c * (K[0, i] + 2.0 * K[1, i] + 2.0 * K[2, i] + K[3, i])

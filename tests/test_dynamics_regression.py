@@ -130,13 +130,13 @@ def test_body_rows_agree_with_body_terms(ref):
     for X, u, env, P, extra in random_cases(ref["P"], 50, seed=2):
         E_FpI, R_p, E_FcI, R_c, E_MpI, M_p1, E_McI, M_c1, T, M_pdmp, M_cdmp = body_terms(
             X, u, env, P, extra)
-        B = np.zeros((12, 8))
-        R = np.empty(12)
-        Tt = body_rows(X, u, env, P, extra, B, R)
+        B = np.zeros((12, 9))
+        Tt = body_rows(X, u, env, P, extra, B)
+        R = B[:, 8]
         _close(np.array(Tt).reshape(3, 3), T, 1e-15)
         E_ref = np.vstack([E_FpI, E_FcI, E_MpI, E_McI])
         assert np.all(E_ref[:, 8:] == 0.0)
-        _close(B, E_ref[:, 0:8], 1e-13)
+        _close(B[:, 0:8], E_ref[:, 0:8], 1e-13)
         _close(R, np.concatenate([R_p, R_c, M_p1 + M_pdmp, M_c1 + M_cdmp]), 1e-13)
 
 
