@@ -126,7 +126,11 @@ def main(argv=None):
     print("ppg-sitl model benchmark")
     print(f"  start: {how}, {ALT_M:.0f} m, rho = {env[0]:.4f} kg/m^3")
     print(f"  physics rate {rate:.0f} Hz (h = {h * 1e3:.2f} ms), {sim_s:.0f} s of flight = {n} steps")
-    print(f"  compile / cache load {t_compile:.2f} s, {os.cpu_count()} CPUs")
+    import numba
+
+    print(f"  compile / cache load {t_compile:.2f} s, {os.cpu_count()} CPUs, "
+          f"numba {numba.__version__}: {numba.get_num_threads()} threads ({numba.threading_layer()}), "
+          f"load average {os.getloadavg()[0]:.1f}")
     print()
     print("per call, from Python:")
     print(f"  derivatives          {per_call_us(lambda: derivatives(X0, u, env, P, extra), 20000):7.2f} us")
