@@ -20,7 +20,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dynamics import N_STATE
 from .frames import C_bn, T_pc, euler_from_C_bn
 from .model import Model, paper_to_physical, physical_to_paper
 from .packing import L_C, L_P
@@ -180,7 +179,7 @@ def modes(lon: LinearModel, lat: LinearModel) -> list[Mode]:
         pairs = [(i, w[i]) for i in range(len(w)) if w[i].imag > 1e-9]
         reals = sorted([w[i].real for i in range(len(w)) if abs(w[i].imag) <= 1e-9], key=lambda x: x)
         scored = sorted(pairs, key=lambda p: -_participation(V[:, p[0]], rel))
-        for rank, (i, lam) in enumerate(scored):
+        for rank, (_, lam) in enumerate(scored):
             name = names[rank] if rank < 2 else f"oscillatory {rank + 1}"
             wn = abs(lam)
             out.append(Mode(name, complex(lam), float(wn), float(-lam.real / wn), blk))

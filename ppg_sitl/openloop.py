@@ -16,12 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .dynamics import derivatives
 from .integrate import rk4_step
 from .linear import canopy_to_payload
 from .model import Model
 from .packing import G0, L_C, L_P
-from .sim import payload_kinematics
+from .payload import payload_acceleration, payload_kinematics
 from .trim import trim_glide
 
 AMPLITUDE = 0.1   # brake deflection of the built-in manoeuvres
@@ -106,12 +105,9 @@ def simulate(model: Model, duration_s: float, maneuver: str = "differential-impu
         t = i * dt
         u = u_at(t)
         if i % every == 0:
-            Xd = derivatives(X, u, env, model.P, model.extra)
-            h = 1e-4
-            _, vpp, _, _, _, _ = payload_kinematics(X + h * Xd, l_c, l_p)
-            _, vpm, _, _, _, _ = payload_kinematics(X - h * Xd, l_c, l_p)
+            acc = payload_acceleration(X, u, env, model.P, model.extra, l_c, l_p)
             _, _, C_pn, w_p, _, _ = payload_kinematics(X, l_c, l_p)
-            sf = C_pn @ ((vpp - vpm) / (2 * h) - np.array([0.0, 0.0, G0]))
+            sf = C_pn @ (acc - np.array([0.0, 0.0, G0]))
             eul = canopy_to_payload(X[0:13], l_c, l_p)[10:13]
             rows.append(np.concatenate([[t], u, X, eul, sf, w_p]))
         if i < n:

@@ -25,35 +25,18 @@ import numpy as np
 
 from .actuators import Actuators
 from .atmosphere import WindField, isa
-from .dynamics import IE, IN, IPHI, IPSI, IPSPC, IQPC, IRPC, ITHE, ITHPC, N_STATE, derivatives
-from .frames import C_bn, T_pc, euler_from_C_bn, quat_from_C_nb
+from .dynamics import IE, IN, IPHI, IPSI, IPSPC, ITHE, ITHPC, N_STATE
+from .frames import C_bn, euler_from_C_bn, quat_from_C_nb
 from .integrate import rk4_step
 from .model import Model
 from .packing import G0, L_C, L_P
+from .payload import domain_code, payload_acceleration, payload_down, payload_kinematics
 from .sensors import SensorSuite
 from .trim import trim_glide
 from .truth import Truth
 from .vehicle import Vehicle
 
 DEFAULT_HOME = (35.2870, 139.6640, 50.0, 0.0)  # lat, lon, ground altitude MSL, heading (deg)
-
-
-def payload_kinematics(X: np.ndarray, l_c: float, l_p: float):
-    """Payload CG position offset (NED, from the canopy CG), velocity (NED), C_pn and omega_p (eqs. 1, 3, 15, 47)."""
-    th, ps = X[ITHPC], X[IPSPC]
-    q_pc, r_pc = X[IQPC], X[IRPC]
-    T = T_pc(th, ps)
-    st, ct, sp, cp = math.sin(th), math.cos(th), math.sin(ps), math.cos(ps)
-    r = np.array([l_p * st * cp, l_p * st * sp, l_p * ct + l_c])
-    r_dot = (np.array([l_p * ct * cp, l_p * ct * sp, -l_p * st]) * q_pc
-             + np.array([-l_p * st * sp, l_p * st * cp, 0.0]) * r_pc)
-    w_c = X[3:6]
-    V_pc = X[0:3] + np.cross(w_c, r) + r_dot
-    C_cn = C_bn(X[IPHI], X[ITHE], X[IPSI])
-    C_nc = C_cn.T
-    C_pn = T.T @ C_cn
-    w_p = T.T @ (w_c + np.array([0.0, 0.0, r_pc])) + np.array([0.0, q_pc, 0.0])
-    return C_nc @ r, C_nc @ V_pc, C_pn, w_p, T, C_cn
 
 
 class Simulation:
@@ -100,6 +83,8 @@ class Simulation:
         self.trim = trim
         self.u = trim.u.copy()
         self.env = self.model.env(self.home[2] + start_agl_m)
+        self._airspeed = trim.airspeed_m_s
+        self._wind_key = None
         self.status = "flying"
         self.status_text = "flying"
         self.touchdown: dict | None = None
@@ -116,44 +101,41 @@ class Simulation:
             return
         X = self.X
         _, _, rho = isa(self.home[2] - X[IN + 2])
-        V_air = float(np.linalg.norm(X[0:3] - C_bn(X[IPHI], X[ITHE], X[IPSI]) @ self.env[1:4]))
-        w, w_rate = self.wind.sample(self.t, dt, max(0.0, -X[IN + 2]), V_air)
+        V_air = self._airspeed
+        w, w_rate = self._sample_wind(dt, max(0.0, -X[IN + 2]), V_air)
         dl, dr, thrust = self.actuators.step(dt, V_air, rho)
-        self.u = np.array([thrust, dl, dr])
+        u = self.u
+        u[0] = thrust
+        u[1] = dl
+        u[2] = dr
         env = self.env
         env[0] = rho
         env[1:4] = w
         env[4:7] = w_rate
-        Xn = rk4_step(X, self.u, env, self.model.P, self.model.extra, dt)
+        Xn = rk4_step(X, u, env, self.model.P, self.model.extra, dt)
         self.t += dt
         self.steps += 1
-        why = self._domain_error(Xn)
-        if why:
+        code, value = domain_code(Xn, env[1:4], self._a_lim[0], self._a_lim[1])
+        if code:
             self.status = "failed"
-            self.status_text = why
+            self.status_text = _DOMAIN_TEXT[code](value)
             return
+        self._airspeed = value
         self.X = Xn
-        dpos, v_p, _, _, _, _ = payload_kinematics(Xn, self._l_c, self._l_p)
-        if Xn[IN + 2] + dpos[2] >= 0.0:
+        if payload_down(Xn, self._l_c, self._l_p) >= 0.0:
+            _, v_p, _, _, _, _ = payload_kinematics(Xn, self._l_c, self._l_p)
             self._touch_down(v_p)
 
-    def _domain_error(self, X) -> str:
-        if not np.all(np.isfinite(X)):
-            return "simulation left the model's domain: non-finite state"
-        V_r = X[0:3] - C_bn(X[IPHI], X[ITHE], X[IPSI]) @ self.env[1:4]
-        V = float(np.linalg.norm(V_r))
-        if V < 1.0:
-            return f"simulation left the model's domain: canopy airspeed {V:.2f} m/s (collapse)"
-        alpha = math.atan2(V_r[2], V_r[0])
-        if not (self._a_lim[0] <= alpha <= self._a_lim[1]):
-            kind = "front collapse" if alpha < self._a_lim[0] else "stall"
-            return (f"simulation left the model's domain: canopy angle of attack "
-                    f"{math.degrees(alpha):.1f} deg ({kind})")
-        if abs(X[ITHE]) > math.radians(85) or abs(X[IPHI]) > math.radians(85):
-            return "simulation left the model's domain: canopy attitude beyond +-85 deg"
-        if abs(X[ITHPC]) > math.radians(80):
-            return "simulation left the model's domain: relative pitch beyond +-80 deg"
-        return ""
+    def _sample_wind(self, dt, agl, V_air):
+        """The wind field's sample; a steady field without turbulence or gusts is sampled once."""
+        wf = self.wind
+        steady = wf.turbulence_sigma_m_s == 0.0 and not wf._gusts
+        key = (wf.speed_m_s, wf.from_deg, wf.vertical_m_s)
+        if steady and key == self._wind_key:
+            return self.env[1:4], self.env[4:7]
+        w, w_rate = wf.sample(self.t, dt, agl, V_air)
+        self._wind_key = key if steady else None
+        return w, w_rate
 
     def _touch_down(self, v_p: np.ndarray) -> None:
         self.touchdown = {"t": self.t, "vertical_m_s": float(v_p[2]),
@@ -171,11 +153,8 @@ class Simulation:
         pos = X[IN:IN + 3] + dpos
         wind = self.env[1:4].copy()
         if self.status == "flying":
-            Xd = derivatives(X, self.u, self.env, self.model.P, self.model.extra)
-            h = 1e-4
-            _, vp_plus, _, _, _, _ = payload_kinematics(X + h * Xd, self._l_c, self._l_p)
-            _, vp_minus, _, _, _, _ = payload_kinematics(X - h * Xd, self._l_c, self._l_p)
-            acc = (vp_plus - vp_minus) / (2 * h)
+            acc = payload_acceleration(X, self.u, self.env, self.model.P, self.model.extra, self._l_c,
+                                       self._l_p)
             v_air_c = X[0:3] - C_cn @ wind
         else:
             # resting on the ground: upright payload at the touchdown heading
@@ -207,5 +186,15 @@ class Simulation:
         """A copy of the 16-entry model state (for logs and tests)."""
         return self.X.copy()
 
+
+_DOMAIN_TEXT = {
+    1: lambda v: "simulation left the model's domain: non-finite state",
+    2: lambda v: f"simulation left the model's domain: canopy airspeed {v:.2f} m/s (collapse)",
+    3: lambda v: (f"simulation left the model's domain: canopy angle of attack {math.degrees(v):.1f} deg "
+                  "(front collapse)"),
+    4: lambda v: f"simulation left the model's domain: canopy angle of attack {math.degrees(v):.1f} deg (stall)",
+    5: lambda v: "simulation left the model's domain: canopy attitude beyond +-85 deg",
+    6: lambda v: f"simulation left the model's domain: relative pitch {math.degrees(v):.1f} deg beyond +-80 deg",
+}
 
 assert N_STATE == 16 and IE == IN + 1

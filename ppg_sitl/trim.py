@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from .dynamics import IPHI, IPSPC, IQ, IR, ITHE, ITHPC, IU, IV, IW, IP, N_STATE
+from .dynamics import IP, IPHI, IPSPC, IQ, IR, ITHE, ITHPC, IU, IV, IW, N_STATE
 from .model import Model
 
 
