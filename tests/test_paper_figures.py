@@ -181,3 +181,56 @@ def test_paper_internal_consistency():
     assert A_LAT[6, 2] == pytest.approx(1 / np.cos(th_c), abs=1e-4)
     V = np.hypot(T_LONG[0, 5], T_LONG[1, 5])
     assert V == pytest.approx(TRIM["airspeed_m_s"], abs=0.01)
+
+
+# --- calibration --------------------------------------------------------------------
+def _mode_eigs(vehicle):
+    model = Model(vehicle)
+    tr = trim_glide(model)
+    A, B = linearise(model, tr.X, tr.u)
+    lon, lat = split(A, B)
+    return np.concatenate([np.sort_complex(np.linalg.eigvals(lon.A)),
+                           np.sort_complex(np.linalg.eigvals(lat.A))])
+
+
+def _flat(d, prefix=""):
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat(v, key + "."))
+        elif isinstance(v, float):
+            out[key] = v
+    return out
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "calibrate() is not reproducible: its least-squares Jacobian is a 2-point difference "
+    "(step ~1.5e-8) of residuals that are themselves central differences (rel_step 1e-6), so "
+    "it is dominated by round-off. The allocation-free dynamics (64b6f07 and later) change "
+    "the residuals by ~5e-8 (1e-10 relative) and the re-fit from default_initial.yaml now "
+    "ends in a different, worse minimum (stage costs 3.6-5.0 instead of 0.434; e.g. payload "
+    "J_xx 1669 kg m^2 instead of 3.45) after 150-1400 evaluations instead of 81 (~5 s). At "
+    "7c488c6 it reproduced default.yaml exactly."))
+def test_calibration_reproduces_default():
+    from ppg_sitl.calibrate import calibrate
+    from ppg_sitl.schema import to_mapping
+    from ppg_sitl.vehicle import VEHICLE_DIR, load_vehicle
+
+    initial = load_vehicle(VEHICLE_DIR / "calibration" / "default_initial.yaml")
+    bundled = load_vehicle("default")
+    # a correct run converges in ~80 evaluations (~5 s); the cap bounds the test's runtime
+    veh, report = calibrate(initial, max_nfev=150)
+    for st in report["stages"]:
+        print(f"calibration stage eigen_tol={st['eigen_tol']}: cost {st['cost']:.4f}, "
+              f"{st['nfev']} evaluations, {st['message']}")
+    ours = _mode_eigs(veh)
+    ref = _mode_eigs(bundled)
+    rel = float(np.max(np.abs(ours - ref) / np.maximum(np.abs(ref), 1e-3)))
+    a, b = _flat(to_mapping(veh)), _flat(to_mapping(bundled))
+    worst = max(((abs(a[k] - b[k]) / max(abs(b[k]), 1e-3), k) for k in b), default=(0.0, ""))
+    print(f"re-fit vs bundled default: max relative eigenvalue difference {rel:.1e}, "
+          f"worst parameter {worst[1]} ({worst[0]:.1e})")
+    assert all(st["nfev"] < 150 for st in report["stages"]), "calibration did not converge"
+    assert rel < 1e-6
+    assert worst[0] < 1e-6, f"{worst[1]}: {a[worst[1]]} vs bundled {b[worst[1]]}"
