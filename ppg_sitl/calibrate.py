@@ -298,8 +298,10 @@ def calibrate(vehicle: Vehicle, max_nfev: int = 1500, verbose: int = 0, prior_we
     for tol in stages:
         cal = Calibration(vehicle, prior_weight=prior_weight, eigen_tol=tol)
         th0 = cal.theta0() if th is None else th
+        # the residuals are themselves central differences (rel. step 1e-6): a Jacobian step well
+        # above their round-off keeps the fit's path independent of the last bits of the model
         sol = least_squares(cal.residuals, th0, method="trf", x_scale=1.0, max_nfev=max_nfev,
-                            verbose=verbose, xtol=1e-10, ftol=1e-10)
+                            verbose=verbose, xtol=1e-10, ftol=1e-10, jac="3-point", diff_step=1e-5)
         th = sol.x
         report["stages"].append({"eigen_tol": tol, "cost": float(sol.cost), "nfev": int(sol.nfev),
                                  "message": sol.message})

@@ -236,7 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_simulate)
 
     c = sub.add_parser("calibrate", help="fit the default vehicle to the paper's figures")
-    c.add_argument("--initial", default=str(VEHICLE_DIR / "calibration" / "default_initial.yaml"))
+    c.add_argument("--initial", default=str(VEHICLE_DIR / "default.yaml"),
+                   help="starting vehicle (default: refine the bundled default; "
+                        "vehicles/calibration/default_initial.yaml holds the geometry-based first guesses)")
     c.add_argument("--name", default="default")
     c.add_argument("--out", help="output YAML (default: the package's vehicles/NAME.yaml)")
     c.add_argument("--max-nfev", type=int, default=1500)
