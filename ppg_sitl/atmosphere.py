@@ -257,6 +257,11 @@ class WindField:
             [-self.speed_m_s * math.cos(a), -self.speed_m_s * math.sin(a), -self.vertical_m_s]
         )
 
+    @property
+    def is_steady(self) -> bool:
+        """True when the field is its steady part alone (no turbulence, no gust scheduled)."""
+        return self.turbulence_sigma_m_s == 0.0 and not self._gusts
+
     # -- gusts ---------------------------------------------------------------
     def add_gust(self, t_start_s: float, duration_s: float, amplitude_ned, ramp: bool = False) -> None:
         """Schedule a discrete 1-cosine gust.

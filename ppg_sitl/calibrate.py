@@ -32,7 +32,7 @@ from scipy.optimize import least_squares
 from . import packing as pk
 from .apparent_mass import lissaman_brown
 from .dynamics import N_STATE, derivatives
-from .linear import LAT_IDX, LONG_IDX
+from .linear import LAT_IDX, LONG_IDX, jacobians
 from .paper import TRIM_STATE, matrices, table1
 from .schema import to_mapping
 from .vehicle import Vehicle, vehicle_from_mapping
@@ -169,22 +169,8 @@ class Calibration:
 
     def linear(self, P, rel_step: float = 1e-6):
         """A (13x13), B (13x3, paper inputs) at the imposed trim."""
-        X0 = self.X
-        A = np.zeros((13, 13))
-        for j in range(13):
-            h = rel_step * max(1.0, abs(X0[j]))
-            xp = X0.copy()
-            xm = X0.copy()
-            xp[j] += h
-            xm[j] -= h
-            A[:, j] = (self._f(P, xp, self.u0)[:13] - self._f(P, xm, self.u0)[:13]) / (2 * h)
-        B = np.zeros((13, 3))
-        # paper inputs: F, delta_e, delta_r -> physical [F, dL, dR]
-        cols = [np.array([1.0, 0, 0]), np.array([0, 0.5, 0.5]), np.array([0, -0.5, 0.5])]
-        for j, d in enumerate(cols):
-            h = 1.0 if j == 0 else 1e-6
-            B[:, j] = (self._f(P, X0, self.u0 + h * d)[:13] - self._f(P, X0, self.u0 - h * d)[:13]) / (2 * h)
-        return A, B
+        return jacobians(lambda X, u: self._f(P, X, u), self.X, np.zeros(3), rel_step,
+                         u_steps=(1.0, 1e-6, 1e-6))
 
     def blocks(self, P):
         A, B = self.linear(P)

@@ -48,36 +48,56 @@ class LinearModel:
     inputs: list
 
 
+def central_jacobian(fun, x0, steps, wrap=()) -> np.ndarray:
+    """d fun / d x at x0 by central differences, one step per column.
+
+    ``wrap`` lists output entries that are angles: their differences are
+    wrapped to (-pi, pi].
+    """
+    x0 = np.asarray(x0, float)
+    cols = []
+    for j, h in enumerate(steps):
+        xp = x0.copy()
+        xm = x0.copy()
+        xp[j] += h
+        xm[j] -= h
+        d = fun(xp) - fun(xm)
+        for i in wrap:
+            d[i] = (d[i] + math.pi) % (2 * math.pi) - math.pi
+        cols.append(d / (2 * h))
+    return np.column_stack(cols)
+
+
+def jacobians(f, X0, up0, rel_step: float = 1e-6, u_steps=None):
+    """(A_c, B_c) of eq. (38) for ``f(X, u_physical) -> X_dot`` at (X0, paper inputs up0).
+
+    State steps are ``rel_step * max(1, |x|)``; input steps the same unless
+    ``u_steps`` gives them.
+    """
+    X0 = np.asarray(X0, float)
+    up0 = np.asarray(up0, float)
+    u0 = paper_to_physical(up0)
+
+    def f_x(xc):
+        X = X0.copy()
+        X[0:13] = xc
+        return f(X, u0)[0:13]
+
+    def f_u(up):
+        return f(X0, paper_to_physical(up))[0:13]
+
+    A = central_jacobian(f_x, X0[0:13], [rel_step * max(1.0, abs(v)) for v in X0[0:13]])
+    if u_steps is None:
+        u_steps = [rel_step * max(1.0, abs(v)) for v in up0]
+    B = central_jacobian(f_u, up0, u_steps)
+    return A, B
+
+
 def linearise(model: Model, X_trim, u_trim, env=None, rel_step: float = 1e-6):
     """(A_c, B_c) of eq. (38) at a trim (u_trim physical [F, delta_L, delta_R])."""
     if env is None:
         env = model.env(0.0)
-    X0 = np.asarray(X_trim, float).copy()
-    up0 = physical_to_paper(u_trim)
-    n = 13
-
-    def f(xc, up):
-        X = X0.copy()
-        X[0:13] = xc
-        return model.xdot(X, paper_to_physical(up), env)[0:13]
-
-    A = np.zeros((n, n))
-    for j in range(n):
-        h = rel_step * max(1.0, abs(X0[j]))
-        xp = X0[0:13].copy()
-        xm = X0[0:13].copy()
-        xp[j] += h
-        xm[j] -= h
-        A[:, j] = (f(xp, up0) - f(xm, up0)) / (2 * h)
-    B = np.zeros((n, 3))
-    for j in range(3):
-        h = rel_step * max(1.0, abs(up0[j]))
-        upp = up0.copy()
-        upm = up0.copy()
-        upp[j] += h
-        upm[j] -= h
-        B[:, j] = (f(X0[0:13], upp) - f(X0[0:13], upm)) / (2 * h)
-    return A, B
+    return jacobians(lambda X, u: model.xdot(X, u, env), X_trim, physical_to_paper(u_trim), rel_step)
 
 
 def split(A, B):
@@ -118,16 +138,7 @@ def state_transform(model: Model, X_trim, h: float = 1e-7) -> np.ndarray:
     """T of eq. (53): d x_p / d x_c at the trim."""
     l_c, l_p = model.P[L_C], model.P[L_P]
     x0 = np.asarray(X_trim, float)[0:13]
-    T = np.zeros((13, 13))
-    for j in range(13):
-        xp = x0.copy()
-        xm = x0.copy()
-        xp[j] += h
-        xm[j] -= h
-        d = canopy_to_payload(xp, l_c, l_p) - canopy_to_payload(xm, l_c, l_p)
-        d[10:13] = (d[10:13] + math.pi) % (2 * math.pi) - math.pi
-        T[:, j] = d / (2 * h)
-    return T
+    return central_jacobian(lambda xc: canopy_to_payload(xc, l_c, l_p), x0, [h] * 13, wrap=(10, 11, 12))
 
 
 def payload_model(A, B, T):

@@ -30,13 +30,6 @@ def physical_to_paper(u) -> np.ndarray:
     return np.array([F, dl + dr, dr - dl], dtype=float)
 
 
-def still_air(rho: float) -> np.ndarray:
-    """An environment vector with density rho and no wind."""
-    env = np.zeros(7)
-    env[0] = rho
-    return env
-
-
 @dataclass
 class Model:
     vehicle: Vehicle

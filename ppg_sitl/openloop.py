@@ -11,7 +11,6 @@ paper compares these with flight data in Figs. 3-5).
 from __future__ import annotations
 
 import csv
-import math
 from pathlib import Path
 
 import numpy as np
@@ -158,5 +157,3 @@ def plot(path: str | Path, names, rows, title: str = "") -> None:
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
-
-assert math.isfinite(AMPLITUDE)

@@ -25,7 +25,7 @@ import numpy as np
 
 from .actuators import Actuators
 from .atmosphere import WindField, isa
-from .dynamics import IE, IN, IPHI, IPSI, IPSPC, ITHE, ITHPC, N_STATE
+from .dynamics import IN, IPHI, IPSI, IPSPC, ITHE, ITHPC
 from .frames import C_bn, euler_from_C_bn, quat_from_C_nb
 from .integrate import rk4_step
 from .model import Model
@@ -129,7 +129,7 @@ class Simulation:
     def _sample_wind(self, dt, agl, V_air):
         """The wind field's sample; a steady field without turbulence or gusts is sampled once."""
         wf = self.wind
-        steady = wf.turbulence_sigma_m_s == 0.0 and not wf._gusts
+        steady = wf.is_steady
         key = (wf.speed_m_s, wf.from_deg, wf.vertical_m_s)
         if steady and key == self._wind_key:
             return self.env[1:4], self.env[4:7]
@@ -196,5 +196,3 @@ _DOMAIN_TEXT = {
     5: lambda v: "simulation left the model's domain: canopy attitude beyond +-85 deg",
     6: lambda v: f"simulation left the model's domain: relative pitch {math.degrees(v):.1f} deg beyond +-80 deg",
 }
-
-assert N_STATE == 16 and IE == IN + 1
