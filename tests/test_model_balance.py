@@ -20,48 +20,17 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 
 from ppg_sitl import packing as pk
 from ppg_sitl.dynamics import N_EXTRA, derivatives, tensions
 from ppg_sitl.integrate import rk4_run
-from ppg_sitl.model import Model
-from ppg_sitl.trim import trim_glide
+
+from .reference_kinematics import dcm_nc, t_pc
 
 G = 9.80665
 
 
-@pytest.fixture(scope="module")
-def model():
-    return Model.load("default")
-
-
-@pytest.fixture(scope="module")
-def glide(model):
-    return trim_glide(model)
-
-
-# --- our own kinematics (eqs. 1, 3, 15; 3-2-1 Euler angles) ----------------------
-def dcm_nc(phi, theta, psi):
-    """Sigma_c -> NED for 3-2-1 Euler angles (yaw psi, pitch theta, roll phi)."""
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cs, ss = math.cos(psi), math.sin(psi)
-    Rz = np.array([[cs, -ss, 0], [ss, cs, 0], [0, 0, 1.0]])
-    Ry = np.array([[ct, 0, st], [0, 1.0, 0], [-st, 0, ct]])
-    Rx = np.array([[1.0, 0, 0], [0, cf, -sf], [0, sf, cf]])
-    return Rz @ Ry @ Rx
-
-
-def t_pc(theta_pc, psi_pc):
-    """Sigma_p -> Sigma_c: relative yaw about Z_c after relative pitch about Y_p."""
-    c, s = math.cos(theta_pc), math.sin(theta_pc)
-    cz, sz = math.cos(psi_pc), math.sin(psi_pc)
-    Rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1.0]])
-    Ry = np.array([[c, 0, s], [0, 1.0, 0], [-s, 0, c]])
-    return Rz @ Ry
-
-
+# --- our own kinematics (eqs. 1, 3, 15; rotations in reference_kinematics.py) ---
 def payload_velocity_ned(X, l_c, l_p):
     """Inertial velocity of the payload CG in NED, from eq. (1) and (3) differentiated here."""
     th, ps, q_pc, r_pc = X[8], X[9], X[6], X[7]

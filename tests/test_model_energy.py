@@ -24,8 +24,6 @@ with mirror-image responses.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
@@ -35,25 +33,10 @@ from ppg_sitl.model import Model
 from ppg_sitl.schema import to_mapping
 from ppg_sitl.vehicle import load_vehicle, vehicle_from_mapping
 
+from .reference_kinematics import dcm_nc, t_pc
+
 G = 9.80665
 RHO = 1.225
-
-
-def dcm_nc(phi, theta, psi):
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cs, ss = math.cos(psi), math.sin(psi)
-    Rz = np.array([[cs, -ss, 0], [ss, cs, 0], [0, 0, 1.0]])
-    Ry = np.array([[ct, 0, st], [0, 1.0, 0], [-st, 0, ct]])
-    Rx = np.array([[1.0, 0, 0], [0, cf, -sf], [0, sf, cf]])
-    return Rz @ Ry @ Rx
-
-
-def t_pc(th, ps):
-    c, s = math.cos(th), math.sin(th)
-    cz, sz = math.cos(ps), math.sin(ps)
-    return np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1.0]]) @ np.array(
-        [[c, 0, s], [0, 1.0, 0], [-s, 0, c]])
 
 
 @pytest.fixture(scope="module")

@@ -28,20 +28,9 @@ from ppg_sitl.linear import (
     split,
     state_transform,
 )
-from ppg_sitl.model import Model
-from ppg_sitl.trim import TrimError, trim_glide, trim_level, trim_turn
+from ppg_sitl.trim import TrimError, trim_level, trim_turn
 
 PAPER_LEVEL_THRUST_N = 200.0   # section 4.3: "thrust converges to approximately 200 N" at 8 m/s
-
-
-@pytest.fixture(scope="module")
-def model():
-    return Model.load("default")
-
-
-@pytest.fixture(scope="module")
-def glide(model):
-    return trim_glide(model)
 
 
 @pytest.fixture(scope="module")
