@@ -18,16 +18,15 @@ log = logging.getLogger(__name__)
 _warned: set[str] = set()
 
 
-def _setattr_any(obj, names: tuple[str, ...], value) -> None:
-    """Set the first of ``names`` that ``obj`` has (sensor attribute names differ by model)."""
-    for n in names:
-        if hasattr(obj, n):
-            setattr(obj, n, value)
-            return
-    key = f"{type(obj).__name__}.{names[0]}"
+def _set_if_present(obj, name: str, value) -> None:
+    """Set ``obj.name``; a sensor model without that setting (the kinematic stand-in) warns once."""
+    if hasattr(obj, name):
+        setattr(obj, name, value)
+        return
+    key = f"{type(obj).__name__}.{name}"
     if key not in _warned:
         _warned.add(key)
-        log.warning("%s has none of %s: parameter has no effect", type(obj).__name__, names)
+        log.warning("%s has no %s: parameter has no effect", type(obj).__name__, name)
 
 
 def build_param_defs(p) -> list[ParamDef]:
@@ -72,31 +71,31 @@ def build_param_defs(p) -> list[ParamDef]:
 
     # -- sensors ----------------------------------------------------------------
     add("SIM_ACC_RND", s.accel_noise_m_s2, 0, 20, "accelerometer white noise",
-        lambda x: _setattr_any(sens, ("accel_noise_m_s2", "accel_noise"), x), "m/s/s")
+        lambda x: _set_if_present(sens, "accel_noise_m_s2", x), "m/s/s")
     add("SIM_GYR_RND", s.gyro_noise_rad_s, 0, 2, "gyro white noise",
-        lambda x: _setattr_any(sens, ("gyro_noise_rad_s", "gyro_noise"), x), "rad/s")
+        lambda x: _set_if_present(sens, "gyro_noise_rad_s", x), "rad/s")
     add("SIM_MAG_RND", s.mag_noise_gauss, 0, 2, "magnetometer white noise",
-        lambda x: _setattr_any(sens, ("mag_noise_gauss", "mag_noise"), x), "gauss")
+        lambda x: _set_if_present(sens, "mag_noise_gauss", x), "gauss")
     add("SIM_BARO_RND", s.baro_noise_pa, 0, 1000, "barometer white noise",
-        lambda x: _setattr_any(sens, ("baro_noise_pa", "baro_noise"), x), "Pa")
+        lambda x: _set_if_present(sens, "baro_noise_pa", x), "Pa")
     add("SIM_ARSPD_RND", s.diff_pressure_noise_pa, 0, 100, "differential pressure white noise",
-        lambda x: _setattr_any(sens, ("diff_pressure_noise_pa", "diff_pressure_noise"), x), "Pa")
-    flag("SIM_GPS_DISABLE", "1: the GPS gives no fix", lambda b: _setattr_any(sens, ("gps_enabled",), not b))
+        lambda x: _set_if_present(sens, "diff_pressure_noise_pa", x), "Pa")
+    flag("SIM_GPS_DISABLE", "1: the GPS gives no fix", lambda b: _set_if_present(sens, "gps_enabled", not b))
     add("SIM_GPS_FIX", s.gps_fix_type, 0, 6, "GPS fix type reported (3 = 3D)",
-        lambda x: _setattr_any(sens, ("gps_fix_type", "fix_type"), int(x)), integer=True)
+        lambda x: _set_if_present(sens, "gps_fix_type", int(x)), integer=True)
     add("SIM_GPS_NUMSATS", s.gps_satellites, 0, 64, "satellites visible",
-        lambda x: _setattr_any(sens, ("gps_satellites", "satellites"), int(x)), integer=True)
+        lambda x: _set_if_present(sens, "gps_satellites", int(x)), integer=True)
     add("SIM_GPS_HACC", s.gps_eph_m, 0, 100, "horizontal 1-sigma position error",
-        lambda x: _setattr_any(sens, ("gps_eph_m", "eph_m"), x), "m")
+        lambda x: _set_if_present(sens, "gps_eph_m", x), "m")
     add("SIM_GPS_VACC", s.gps_epv_m, 0, 100, "vertical 1-sigma position error",
-        lambda x: _setattr_any(sens, ("gps_epv_m", "epv_m"), x), "m")
+        lambda x: _set_if_present(sens, "gps_epv_m", x), "m")
     add("SIM_GPS_VEL_RND", s.gps_vel_noise_m_s, 0, 10, "GPS velocity noise",
-        lambda x: _setattr_any(sens, ("gps_vel_noise_m_s", "vel_noise_m_s"), x), "m/s")
+        lambda x: _set_if_present(sens, "gps_vel_noise_m_s", x), "m/s")
     add("SIM_GPS_LAG_MS", s.gps_latency_s * 1000, 0, 2000, "GPS latency",
-        lambda x: _setattr_any(sens, ("gps_latency_s", "latency_s"), x / 1000.0), "ms")
+        lambda x: _set_if_present(sens, "gps_latency_s", x / 1000.0), "ms")
     add("SIM_GPS_RATE", s.gps_rate_hz, 1, 20, "GPS sample rate", lambda x: p.set_gps_rate(x), "Hz")
     add("SIM_TEMP_RND", getattr(s, "temperature_noise_K", 0.05), 0, 10, "temperature noise",
-        lambda x: _setattr_any(sens, ("temperature_noise_K",), x), "K")
+        lambda x: _set_if_present(sens, "temperature_noise_K", x), "K")
 
     # -- failures ----------------------------------------------------------------
     flag("SIM_ENGINE_FAIL", "1: the motor gives no thrust", lambda b: setattr(act.motor, "failed", b))
