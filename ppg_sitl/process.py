@@ -546,7 +546,7 @@ class VehicleProcess:
         return self.armed
 
     def _gps_ok(self) -> bool:
-        return bool(getattr(self.sim.sensors, "gps_enabled", True))
+        return bool(self.sim.sensors.gps_enabled)
 
     def _geo(self, tr):
         from .geo import ned_to_geodetic
@@ -566,7 +566,7 @@ class VehicleProcess:
             enabled &= ~S.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
         health = present
         act = self.sim.actuators
-        if not self._gps_ok() or self.gps_sample is None or getattr(self.gps_sample, "fix_type", 3) < 3:
+        if not self._gps_ok() or self.gps_sample is None or self.gps_sample.fix_type < 3:
             health &= ~S.MAV_SYS_STATUS_SENSOR_GPS
         if act.motor.failed:
             health &= ~(S.MAV_SYS_STATUS_SENSOR_PROPULSION | S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
@@ -588,7 +588,7 @@ class VehicleProcess:
 
     def _battery_status(self):
         b = self.sim.actuators.battery
-        cells = int(getattr(self.vehicle.battery, "cells", 1))
+        cells = self.vehicle.battery.cells
         v = _fin(b.voltage_V)
         cell_mv = min(65534, int(round(v / cells * 1000)))
         volts = [cell_mv if i < cells else 65535 for i in range(10)]

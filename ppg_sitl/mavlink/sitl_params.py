@@ -50,7 +50,7 @@ def build_param_defs(p) -> list[ParamDef]:
     add("SIM_WIND_SPD", wind.speed_m_s, 0, 40, "steady wind speed", lambda x: setattr(wind, "speed_m_s", x), "m/s")
     add("SIM_WIND_DIR", wind.from_deg, 0, 360, "direction the wind blows from",
         lambda x: setattr(wind, "from_deg", x), "deg")
-    add("SIM_WIND_VERT", getattr(wind, "vertical_m_s", 0.0), -10, 10, "steady vertical wind, up positive",
+    add("SIM_WIND_VERT", wind.vertical_m_s, -10, 10, "steady vertical wind, up positive",
         lambda x: setattr(wind, "vertical_m_s", x), "m/s")
     add("SIM_WIND_TURB", wind.turbulence_sigma_m_s, 0, 10, "Dryden turbulence sigma",
         lambda x: setattr(wind, "turbulence_sigma_m_s", x), "m/s")
@@ -94,7 +94,7 @@ def build_param_defs(p) -> list[ParamDef]:
     add("SIM_GPS_LAG_MS", s.gps_latency_s * 1000, 0, 2000, "GPS latency",
         lambda x: _set_if_present(sens, "gps_latency_s", x / 1000.0), "ms")
     add("SIM_GPS_RATE", s.gps_rate_hz, 1, 20, "GPS sample rate", lambda x: p.set_gps_rate(x), "Hz")
-    add("SIM_TEMP_RND", getattr(s, "temperature_noise_K", 0.05), 0, 10, "temperature noise",
+    add("SIM_TEMP_RND", s.temperature_noise_K, 0, 10, "temperature noise",
         lambda x: _set_if_present(sens, "temperature_noise_K", x), "K")
 
     # -- failures ----------------------------------------------------------------
