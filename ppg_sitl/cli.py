@@ -197,6 +197,21 @@ def cmd_vehicles(args) -> int:
     return 0
 
 
+def cmd_mode_map(args) -> int:
+    from .mavlink.modes import bundled_modes, mavproxy_mode_map, write_mavproxy_mode_map
+
+    modes = bundled_modes()
+    if args.print:
+        print(json.dumps({str(args.mav_type): mavproxy_mode_map(modes)}, indent=2))
+        return 0
+    try:
+        path = write_mavproxy_mode_map(modes, args.mav_type, args.file)
+    except (ValueError, OSError) as exc:
+        raise CliError(str(exc)) from None
+    print(f"wrote the MAV_TYPE {args.mav_type} modes ({', '.join(m.name for m in modes)}) to {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .vehicle import VEHICLE_DIR
 
@@ -246,6 +261,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     v = sub.add_parser("vehicles", help="list the bundled vehicles")
     v.set_defaults(func=cmd_vehicles)
+
+    mm = sub.add_parser("mode-map", help="teach MAVProxy/pymavlink the vehicle's mode names "
+                                         "(merges ~/.pymavlink/custom_mode_map.json)")
+    mm.add_argument("--mav-type", type=int, default=28, help="HEARTBEAT type the vehicle uses (default 28)")
+    mm.add_argument("--file", help="the table to write (default ~/.pymavlink/custom_mode_map.json)")
+    mm.add_argument("--print", action="store_true", help="print the entry instead of writing it")
+    mm.set_defaults(func=cmd_mode_map)
     return p
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import os
 import sys
 
 from .mavlink.endpoint import parse_hostport
@@ -53,6 +54,17 @@ def _hostport(text: str):
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def _param(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    try:
+        v = float(value)
+    except ValueError:
+        v = math.nan
+    if not sep or not name.strip() or not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"--param wants NAME=NUMBER, got {text!r}")
+    return name.strip().upper(), v
+
+
 def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     from .process import API_PORT_BASE, DEFAULT_HOME, GCS_PORT
 
@@ -80,6 +92,13 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--autopilot", default="bundled", help="autopilot factory MODULE:CALLABLE (default: bundled)")
     p.add_argument("--mav-type", type=int, default=28, help="HEARTBEAT type (default 28, MAV_TYPE_PARAFOIL)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many simulated seconds")
+    p.add_argument("--signing-key", default=None, metavar="KEY",
+                   help="MAVLink 2 signing: 64 hex digits or a passphrase (SHA-256, as MAVProxy's "
+                        "'signing setup'); default $PPG_SITL_SIGNING_KEY, else no signing")
+    p.add_argument("--signing-allow-unsigned", action="store_true",
+                   help="with a signing key, still accept unsigned packets")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", type=_param,
+                   help="set a parameter at start (repeatable), e.g. --param SIM_WIND_SPD=5")
     p.add_argument("--sim", choices=("model", "fake"), default="model", help=argparse.SUPPRESS)
     p.add_argument("--verbose", "-v", action="store_true")
     return p
@@ -107,6 +126,13 @@ def config_from_args(args):
         truth_log=args.truth_log, autopilot=None if args.no_autopilot else args.autopilot,
         mav_type=args.mav_type, duration_s=args.duration, sim=args.sim,
         start_agl_m=args.start_agl)
+    key = args.signing_key if args.signing_key is not None else os.environ.get("PPG_SITL_SIGNING_KEY")
+    if key:
+        from .mavlink.signing import key_from_text
+
+        cfg.signing_key = key_from_text(key)
+        cfg.signing_allow_unsigned = args.signing_allow_unsigned
+    cfg.params = dict(args.param)
     if args.api_port == 0:
         cfg.api = ("127.0.0.1", 0)  # marker: no API endpoint
     return cfg
@@ -126,6 +152,9 @@ def run_main(args) -> int:
         cfg = config_from_args(args)
         proc = VehicleProcess(cfg)
     except SchemaError as exc:
+        print(f"ppg-sitl run: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
         print(f"ppg-sitl run: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:

@@ -12,10 +12,16 @@ timestamp (SYSTEM_TIME, time_boot_ms, time_usec, the tlog) is simulated
 time.
 
 The autopilot slot is any object with ``update(t, imu_sample, gps_sample,
-inbox_messages) -> ActuatorCommand | None`` (optional ``control_rate_hz``,
-``attach(process)``, ``handle_command(cmd) -> MAV_RESULT | None``,
-``custom_mode``, ``armed``).  It is called at its control rate with the
-messages received for the vehicle since the last call.
+inbox_messages) -> ActuatorCommand | None``, called at its control rate with
+the messages received for the vehicle since the last call.  Optional:
+``control_rate_hz``; ``attach(process)``; ``handle_command(cmd) -> MAV_RESULT
+| None`` (commands the process does not serve); ``modes`` (a sequence of
+:class:`~ppg_sitl.mavlink.modes.FlightMode`), ``custom_mode`` and
+``set_mode(mode) -> bool`` (it then owns the modes; without them the vehicle
+has MANUAL only); ``armed``; ``param_defs() -> list[ParamDef]`` (its
+parameters, in the table from the start); ``on_failsafe(kind, active)``
+(``"gcs"``: the ground-station link was lost or regained);
+``nav_controller_output()``.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ import numpy as np
 from .mavlink.commands import CommandDispatcher
 from .mavlink.dialect import mavlink, new_codec
 from .mavlink.endpoint import TlogWriter, UdpEndpoint
+from .mavlink.gcs_link import GcsLink
 from .mavlink.inputs import (
     FUNC_BRAKE_LEFT,
     FUNC_BRAKE_RIGHT,
@@ -42,7 +49,9 @@ from .mavlink.inputs import (
     InputMixer,
 )
 from .mavlink.missions import MissionProtocol, MissionStore
+from .mavlink.modes import ManualOnly, ModeService
 from .mavlink.params import ParamProtocol, ParamStore
+from .mavlink.signing import Signing
 from .mavlink.sitl_params import build_param_defs
 from .mavlink.telemetry import StreamScheduler, statustext_msgs
 
@@ -55,8 +64,6 @@ API_PORT_BASE = 14540
 LATE_S = 0.002
 CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
                 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
-#: PX4-layout custom_mode: main mode << 16 | sub mode << 24 (MANUAL = 1)
-CUSTOM_MODE_MANUAL = 1 << 16
 MAX_DATAGRAMS_PER_TICK = 24
 GPS_FEED_HZ = 50.0
 
@@ -79,6 +86,9 @@ class SitlConfig:
     duration_s: float | None = None  #: stop after this much simulated time
     sim: str = "model"  #: "model" (ppg_sitl.sim) or "fake" (kinematic stand-in)
     start_agl_m: float = 150.0  #: start height above home ground, in trimmed glide
+    signing_key: bytes | None = None  #: MAVLink 2 signing key (32 bytes)
+    signing_allow_unsigned: bool = False  #: with a key, still accept unsigned packets
+    params: dict = field(default_factory=dict)  #: parameter values set at start (name -> value)
 
     @property
     def sysid(self) -> int:
@@ -136,7 +146,6 @@ class VehicleProcess:
         self.epoch0 = time.time()
         self.running = True
         self.stopped_reason = ""
-        self.custom_mode = CUSTOM_MODE_MANUAL
         self.armed = False
 
         # counters
@@ -154,6 +163,10 @@ class VehicleProcess:
         remotes.extend(tuple(o) for o in cfg.outs)
         for r in dict.fromkeys(remotes):
             self.endpoints.append(UdpEndpoint(r))
+        self.signing = Signing(cfg.signing_key, cfg.signing_allow_unsigned)
+        self.signing.attach(self.codec, outgoing=True)
+        for ep in self.endpoints:
+            self.signing.attach(ep.parser)
 
         # logs
         self.tlog: TlogWriter | None = None
@@ -172,15 +185,11 @@ class VehicleProcess:
         # protocol pieces
         self.mixer = InputMixer(event=self.event)
         self.streams = StreamScheduler(min_interval_s=self.dt)
-        self.params = ParamStore([])  # replaced below; build_param_defs reads self.params lazily
-        self.params = ParamStore(build_param_defs(self))
-        self.params.apply_all()
+        self.gcs_link = GcsLink(on_change=self._gcs_link_change)
         self._reply_ep: UdpEndpoint | None = None
-        self.param_proto = ParamProtocol(self.params, self.reply, self._param_note)
         self.missions = MissionStore()
         self.mission_proto = MissionProtocol(self.missions, self.reply, self.sysid)
         self.commands = CommandDispatcher(self.reply)
-        self._register_commands()
         self._text_id = 0
         self.inbox: deque = deque(maxlen=2000)
 
@@ -197,14 +206,27 @@ class VehicleProcess:
         self._last_miss_report = 0.0
         self._misses_reported = 0
 
-        # autopilot slot
-        self.autopilot = load_autopilot(cfg.autopilot, self)
-        if self.autopilot is not None:
-            if hasattr(self.autopilot, "attach"):
-                self.autopilot.attach(self)
-            if hasattr(self.autopilot, "handle_command"):
-                self.commands.fallback = self.autopilot.handle_command
-            rate = float(getattr(self.autopilot, "control_rate_hz", 50.0))
+        # autopilot slot; its modes and parameters are part of the vehicle from the start
+        self.autopilot = ap = load_autopilot(cfg.autopilot, self)
+        owner = ap if ap is not None and hasattr(ap, "modes") and hasattr(ap, "set_mode") else ManualOnly()
+        self.modes = ModeService(owner, self.send, self.reply, self.event)
+        defs = build_param_defs(self)
+        if ap is not None and hasattr(ap, "param_defs"):
+            defs = defs + list(ap.param_defs())
+        self.params = ParamStore(defs)
+        self.params.apply_all()
+        for name, value in cfg.params.items():
+            ok, why = self.params.set(name, value)
+            if not ok:
+                raise ValueError(f"parameter {name} = {value:g}: {why}")
+        self.param_proto = ParamProtocol(self.params, self.reply, self._param_note)
+        self._register_commands()
+        if ap is not None:
+            if hasattr(ap, "attach"):
+                ap.attach(self)
+            if hasattr(ap, "handle_command"):
+                self.commands.fallback = ap.handle_command
+            rate = float(getattr(ap, "control_rate_hz", 50.0))
             self._ctrl_every = max(1, int(round(1.0 / (rate * self.dt))))
         else:
             self._ctrl_every = 0
@@ -237,6 +259,15 @@ class VehicleProcess:
         for m in statustext_msgs(text, severity, self._text_id):
             self.send(m)
 
+    def _gcs_link_change(self, lost: bool, text: str) -> None:
+        if not self.gcs_link.enabled:
+            log.warning("t=%.2f %s (FS_GCS_ENABLE = 0: no failsafe)", self.t, text)
+            return
+        self.event(text, M.MAV_SEVERITY_CRITICAL if lost else M.MAV_SEVERITY_NOTICE)
+        hook = getattr(self.autopilot, "on_failsafe", None)
+        if callable(hook):
+            hook("gcs", lost)
+
     def _param_note(self, text: str) -> None:
         self.event(text, M.MAV_SEVERITY_WARNING)
 
@@ -254,7 +285,8 @@ class VehicleProcess:
         c.register(M.MAV_CMD_GET_HOME_POSITION, self._cmd_get_home)
         c.register(M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, self._cmd_capabilities)
         c.register(M.MAV_CMD_DO_SET_HOME, self._cmd_set_home)
-        c.register(M.MAV_CMD_DO_SET_MODE, self._cmd_set_mode)
+        c.register(M.MAV_CMD_DO_SET_MODE, self.modes.cmd_do_set_mode)
+        c.register(M.MAV_CMD_DO_SET_STANDARD_MODE, self.modes.cmd_do_set_standard_mode)
 
     def _cmd_request_message(self, cmd):
         mid = cmd.p(1)
@@ -263,6 +295,13 @@ class VehicleProcess:
         mid = int(mid)
         if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             self._after_ack = self._autopilot_version
+        elif mid == M.MAVLINK_MSG_ID_AVAILABLE_MODES:
+            idx = cmd.p(2)
+            idx = int(idx) if math.isfinite(idx) else -1
+            msgs = self.modes.available_modes(idx)
+            if not msgs:
+                return M.MAV_RESULT_DENIED
+            self._after_ack = lambda: [self.reply(m) for m in msgs]
         elif self.streams.supported(mid) or mid == M.MAVLINK_MSG_ID_HOME_POSITION:
             self._after_ack = lambda: self._send_stream(mid)
         else:
@@ -303,16 +342,6 @@ class VehicleProcess:
         self.event(f"Home set to {self.home[0]:.7f}, {self.home[1]:.7f}, {self.home[2]:.1f} m")
         self.send(self._msg(M.MAVLINK_MSG_ID_HOME_POSITION))
         return M.MAV_RESULT_ACCEPTED
-
-    def _cmd_set_mode(self, cmd):
-        if self.autopilot is not None and hasattr(self.autopilot, "handle_command"):
-            return None  # the autopilot owns modes
-        # No autopilot: only MANUAL exists (PX4 main mode 1, or the full number).
-        p2 = cmd.p(2)
-        if not math.isfinite(p2):
-            return M.MAV_RESULT_DENIED
-        mode = int(p2) << 16 if p2 < 256 else int(p2)
-        return M.MAV_RESULT_ACCEPTED if mode == CUSTOM_MODE_MANUAL else M.MAV_RESULT_DENIED
 
     def _autopilot_version(self):
         uid = 0x5050470000000000 | self.sysid
@@ -359,7 +388,7 @@ class VehicleProcess:
             self._dispatch(typ, msg)
         finally:
             self._reply_ep = None
-        if self.autopilot is not None:
+        if self.autopilot is not None and typ != "SETUP_SIGNING":
             self.inbox.append(msg)
 
     def _dispatch(self, typ: str, msg) -> None:
@@ -385,6 +414,12 @@ class VehicleProcess:
                                              bool(msg.start_stop), t)
         elif typ == "FILE_TRANSFER_PROTOCOL":
             self._ftp_nak(msg)
+        elif typ == "HEARTBEAT":
+            self.gcs_link.heartbeat(t, msg)
+        elif typ == "SET_MODE":
+            self.modes.set_mode_message(msg)
+        elif typ == "SETUP_SIGNING":
+            self.event(self.signing.setup_signing(msg), M.MAV_SEVERITY_NOTICE)
         self.counts["rejected_inputs"] = self.mixer.rejected
 
     def _ftp_nak(self, msg) -> None:
@@ -450,10 +485,14 @@ class VehicleProcess:
                 status = M.MAV_STATE_STANDBY
             elif self.mixer._active == "trim" and (self.mixer.rc_cmd is not None or self.mixer.ext_cmd is not None):
                 status = M.MAV_STATE_CRITICAL  # failsafe
+            elif self.gcs_link.failsafe:
+                status = M.MAV_STATE_CRITICAL
             else:
                 status = M.MAV_STATE_ACTIVE
-            cm = int(getattr(self.autopilot, "custom_mode", self.custom_mode)) if self.autopilot else self.custom_mode
+            cm = self.modes.current_custom_mode
             return M.MAVLink_heartbeat_message(self.mav_type, M.MAV_AUTOPILOT_GENERIC, base, cm, status, 3)
+        if mid == M.MAVLINK_MSG_ID_CURRENT_MODE:
+            return self.modes.current_mode_msg()
         if mid == M.MAVLINK_MSG_ID_SYSTEM_TIME:
             return M.MAVLink_system_time_message(self.timestamp_us(), tb)
         if mid == M.MAVLINK_MSG_ID_HOME_POSITION:
@@ -678,6 +717,9 @@ class VehicleProcess:
             self.mission_proto.poll(self.t)
             if self.param_proto.pending:
                 self.param_proto.pump(20)
+            if self.k & 63 == 0:
+                self.gcs_link.poll(self.t)
+                self.modes.poll()
 
     def _write_truth(self) -> None:
         tr = self.truth()

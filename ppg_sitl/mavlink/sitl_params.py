@@ -2,7 +2,7 @@
 
 ``SIM_*`` the simulated world (wind, gusts, sensor noise, GPS, failures),
 ``RC*`` the RC input mapping, ``SERVO*`` the external-autopilot output
-mapping, ``MAV_TYPE`` the heartbeat type.  Each change is applied at once
+mapping, ``FS_GCS_*`` the data-link failsafe, ``MAV_TYPE`` the heartbeat type.  Each change is applied at once
 through its callback.
 """
 
@@ -43,8 +43,8 @@ def build_param_defs(p) -> list[ParamDef]:
     def add(name, default, lo, hi, doc, apply=None, unit="", integer=False):
         defs.append(ParamDef(name, float(default), lo, hi, doc, unit, integer, apply))
 
-    def flag(name, doc, apply):
-        add(name, 0, 0, 1, doc, lambda x: apply(bool(x)), integer=True)
+    def flag(name, doc, apply, default=0):
+        add(name, default, 0, 1, doc, lambda x: apply(bool(x)), integer=True)
 
     # -- world ----------------------------------------------------------------
     add("SIM_WIND_SPD", wind.speed_m_s, 0, 40, "steady wind speed", lambda x: setattr(wind, "speed_m_s", x), "m/s")
@@ -109,6 +109,13 @@ def build_param_defs(p) -> list[ParamDef]:
     # -- identity ---------------------------------------------------------------
     add("MAV_TYPE", p.mav_type, 0, 255, "HEARTBEAT type (28 = PARAFOIL)",
         lambda x: setattr(p, "mav_type", int(x)), integer=True)
+
+    # -- ground-station link failsafe -------------------------------------------
+    link = p.gcs_link
+    flag("FS_GCS_ENABLE", "1: a lost GCS heartbeat triggers the data-link failsafe",
+         lambda b: setattr(link, "enabled", b), default=1)
+    add("FS_GCS_TIMEOUT", link.timeout_s, 1, 120, "GCS heartbeat silence (sim and wall) before the failsafe",
+        lambda x: setattr(link, "timeout_s", x), "s")
 
     # -- RC input mapping --------------------------------------------------------
     add("RC_FS_TIMEOUT", cfg.rc_timeout_s, 0.1, 60, "RC/joystick silence before the failsafe",

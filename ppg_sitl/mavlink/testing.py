@@ -33,10 +33,10 @@ def free_udp_port() -> int:
 
 class SitlVehicle:
     def __init__(self, *args: str, sim: str | None = None, log_dir: str | None = None,
-                 instance: int = 0, cwd: str | None = None):
+                 instance: int = 0, cwd: str | None = None, dialect: str = "common"):
         self.port = free_udp_port()
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}", source_system=255,
-                                               source_component=190, dialect="common")
+                                               source_component=190, dialect=dialect)
         self.sim = sim or ("model" if HAVE_MODEL else "fake")
         cmd = [sys.executable, "-m", "ppg_sitl.cli", "run", "--gcs-port", str(self.port), "--api-port", "0",
                "--sim", self.sim, "--instance", str(instance), "--no-autopilot"]
