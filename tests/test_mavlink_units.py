@@ -87,6 +87,28 @@ def test_rc_mapping_and_failsafe():
     assert not mx.manual_control(6.0, M.MAVLink_manual_control_message(1, 0, 5000, 0, 0, 0))
 
 
+def test_input_silence_needs_both_clocks():
+    """Fast-forward keeps a source that is fresh on the wall clock; a real silence still fails safe."""
+    mx = InputMixer()
+    rc = M.MAVLink_rc_channels_override_message(1, 1, 2000, 1500, 1500, 1500, 0, 0, 0, 0)
+    mx.wall = 100.0
+    mx.rc_override(0.0, rc)
+    mx.wall = 100.3  # 0.3 s of wall clock, 20 s simulated (--speedup ~70)
+    assert mx.command(20.0).source == "rc"
+    mx.wall = 101.5  # 1.5 s of wall clock too: lost
+    assert mx.command(21.0).source == "trim"
+    mx.wall = 200.0
+    mx.rc_override(30.0, rc)
+    mx.wall = 205.0  # slow motion: 5 s wall, 0.5 s simulated
+    assert mx.command(30.5).source == "rc"
+    hil = M.MAVLink_hil_actuator_controls_message(0, [0.5, 0.0, 0.2] + [0.0] * 13, 0, 0)
+    mx.hil_actuator_controls(31.0, hil)
+    mx.wall = 205.2
+    assert mx.command(40.0).source == "hil"
+    mx.wall = 206.0
+    assert mx.command(40.0).source == "trim"  # HIL silent 0.8 s wall; RC 10 s simulated and 6 s wall
+
+
 def test_servo_and_hil_mapping_reject_bad_values():
     mx = InputMixer()
     assert mx.servo_output_raw(0.0, M.MAVLink_servo_output_raw_message(0, 0, 1500, 2000, 1250, 0, 0, 0, 0, 0))

@@ -28,7 +28,10 @@ functions, normalised 0..1; -1..0 reads as 0).  A PWM of 0 or 65535 means
 Priority: external autopilot outputs (while fresher than SERVO_TIMEOUT), then
 RC/joystick (while fresher than RC_FS_TIMEOUT), then the default trim (brakes
 0, throttle 0).  When a source that was active goes silent, the failsafe
-(trim) takes over and an event is reported.
+(trim) takes over and an event is reported.  Given a wall clock, a source is
+silent only when the timeout has passed both in simulated and in wall-clock
+time (as the GCS link, see gcs_link.py): at ``--speedup 20`` a GCS resending
+RC overrides once a (wall) second keeps control.
 """
 
 from __future__ import annotations
@@ -133,8 +136,11 @@ class InputMixer:
         self.rc_pwm = [0] * 18  #: last RC_CHANNELS_OVERRIDE values (0 = none)
         self.rc_cmd: ActuatorCommand | None = None
         self.rc_time = -math.inf
+        self.rc_wall = -math.inf
+        self.wall: float | None = None  #: the wall clock at the present input/step (None: sim time only)
         self.ext_cmd: ActuatorCommand | None = None
         self.ext_time = -math.inf
+        self.ext_wall = -math.inf
         self.rejected = 0
         self.accepted = 0
         self._active = "trim"
@@ -193,6 +199,7 @@ class InputMixer:
         self.rc_cmd = ActuatorCommand(_clip01(sym + max(0.0, -diff)), _clip01(sym + max(0.0, diff)),
                                       _clip01(thr), source)
         self.rc_time = t
+        self.rc_wall = self.wall if self.wall is not None else -math.inf
         self.accepted += 1
 
     # -- external autopilot ------------------------------------------------
@@ -232,15 +239,22 @@ class InputMixer:
                                        out.get(FUNC_BRAKE_RIGHT, prev.brake_right),
                                        out.get(FUNC_THROTTLE, prev.throttle), source)
         self.ext_time = t
+        self.ext_wall = self.wall if self.wall is not None else -math.inf
         self.accepted += 1
         return True
 
     # -- selection ---------------------------------------------------------
+    def _fresh(self, t: float, t_in: float, wall_in: float, timeout: float) -> bool:
+        if t - t_in <= timeout:
+            return True
+        return self.wall is not None and self.wall - wall_in <= timeout
+
     def command(self, t: float) -> ActuatorCommand:
         c = self.cfg
-        if self.ext_cmd is not None and t - self.ext_time <= c.servo_timeout_s:
+        if self.ext_cmd is not None and self._fresh(t, self.ext_time, self.ext_wall, c.servo_timeout_s):
             cmd = self.ext_cmd
-        elif self.rc_cmd is not None and not c.rc_fail and t - self.rc_time <= c.rc_timeout_s:
+        elif (self.rc_cmd is not None and not c.rc_fail
+              and self._fresh(t, self.rc_time, self.rc_wall, c.rc_timeout_s)):
             cmd = self.rc_cmd
         else:
             cmd = TRIM
