@@ -219,7 +219,7 @@ class VehicleProcess:
             ok, why = self.params.set(name, value)
             if not ok:
                 raise ValueError(f"parameter {name} = {value:g}: {why}")
-        self.param_proto = ParamProtocol(self.params, self.reply, self._param_note)
+        self.param_proto = ParamProtocol(self.params, self.reply, self._param_note, broadcast=self.send)
         self._register_commands()
         if ap is not None:
             if hasattr(ap, "attach"):

@@ -121,13 +121,18 @@ def _name(raw) -> str:
 class ParamProtocol:
     """PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET → PARAM_VALUE.
 
-    ``send(msg)`` transmits a message; the full list is paced through
-    :meth:`pump` so that a list request never floods one tick.
+    ``send(msg)`` answers the requester; the full list is paced through
+    :meth:`pump` so that a list request never floods one tick.  The
+    PARAM_VALUE that acknowledges a PARAM_SET goes through ``broadcast`` (to
+    every link: the spec asks for it, so that every GCS keeps an up-to-date
+    table; default ``send``).
     """
 
-    def __init__(self, store: ParamStore, send: Callable, log_event: Callable[[str], None] | None = None):
+    def __init__(self, store: ParamStore, send: Callable, log_event: Callable[[str], None] | None = None,
+                 broadcast: Callable | None = None):
         self.store = store
         self.send = send
+        self.broadcast = broadcast or send
         self.log_event = log_event
         self._queue: deque[int] = deque()
 
@@ -166,7 +171,7 @@ class ParamProtocol:
             ok, why = self.store.set(name, msg.param_value)
             if not ok and self.log_event is not None:
                 self.log_event(f"PARAM_SET {name} refused: {why}")
-            self.send(self.value_msg(i))  # new value, or the old one when refused
+            self.broadcast(self.value_msg(i))  # new value, or the old one when refused
             return True
         return False
 
