@@ -236,10 +236,18 @@ class VehicleProcess:
         return int(round((self.epoch0 + self.t) * 1e6))
 
     def _emit(self, msg, endpoints) -> None:
-        buf = msg.pack(self.codec)
-        self.codec.seq = (self.codec.seq + 1) & 0xFF
+        # Sequence numbers count per link: a reply on one link must not show as a lost
+        # packet on the others.  Links whose counters agree share one packed buffer.
+        codec = self.codec
+        buf = None
         for ep in endpoints:
+            if buf is None or codec.seq != ep.tx_seq:
+                codec.seq = ep.tx_seq
+                buf = msg.pack(codec)
             ep.send(buf)
+            ep.tx_seq = (ep.tx_seq + 1) & 0xFF
+        if buf is None:
+            buf = msg.pack(codec)
         self.counts["sent"] += 1
         if self.tlog is not None:
             self.tlog.write(self.timestamp_us(), buf)

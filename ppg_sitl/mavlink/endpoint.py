@@ -69,6 +69,7 @@ class UdpEndpoint:
         self.sock.setblocking(False)
         self.parser = new_codec()
         self.sent_packets = 0
+        self.tx_seq = 0  #: MAVLink sequence number of the next packet sent on this link
         self.send_errors = 0
         self.recv_datagrams = 0
         self.recv_bytes = 0
