@@ -212,6 +212,30 @@ def cmd_mode_map(args) -> int:
     return 0
 
 
+def cmd_params(args) -> int:
+    from .process import SitlConfig, VehicleProcess
+
+    cfg = SitlConfig(vehicle=args.vehicle, gcs=None, api=("127.0.0.1", 0), tlog=False,
+                     autopilot=None if args.no_autopilot else "bundled")
+    try:
+        proc = VehicleProcess(cfg)
+    except (ValueError, OSError) as exc:
+        raise CliError(str(exc)) from None
+    try:
+        store = proc.params
+        rows = [store.definition(n) for n in store.names()]
+        if args.markdown:
+            print("| name | default | range | unit | meaning |\n|---|---|---|---|---|")
+            for d in rows:
+                print(f"| `{d.name}` | {d.default:g} | {d.min:g} .. {d.max:g} | {d.unit} | {d.doc} |")
+        else:
+            for d in rows:
+                print(f"{d.name:<16} {d.default:>10g}  [{d.min:g}, {d.max:g}] {d.unit:<6} {d.doc}")
+    finally:
+        proc.close()
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .vehicle import VEHICLE_DIR
 
@@ -262,6 +286,12 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("vehicles", help="list the bundled vehicles")
     v.set_defaults(func=cmd_vehicles)
 
+    pp = sub.add_parser("params", help="the vehicle's MAVLink parameters: defaults, ranges, units")
+    pp.add_argument("--vehicle", default="default")
+    pp.add_argument("--markdown", action="store_true")
+    pp.add_argument("--no-autopilot", action="store_true", help="without the bundled autopilot's parameters")
+    pp.set_defaults(func=cmd_params)
+
     mm = sub.add_parser("mode-map", help="teach MAVProxy/pymavlink the vehicle's mode names "
                                          "(merges ~/.pymavlink/custom_mode_map.json)")
     mm.add_argument("--mav-type", type=int, default=28, help="HEARTBEAT type the vehicle uses (default 28)")
@@ -281,6 +311,9 @@ def main(argv=None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # `ppg-sitl params | head`
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":

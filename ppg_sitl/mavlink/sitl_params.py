@@ -80,6 +80,19 @@ def build_param_defs(p) -> list[ParamDef]:
         lambda x: _set_if_present(sens, "baro_noise_pa", x), "Pa")
     add("SIM_ARSPD_RND", s.diff_pressure_noise_pa, 0, 100, "differential pressure white noise",
         lambda x: _set_if_present(sens, "diff_pressure_noise_pa", x), "Pa")
+    def set_bias(attr, k, x):
+        b = getattr(sens, attr, None)
+        if b is None:
+            _set_if_present(sens, attr, x)
+        else:
+            b[k] = x
+
+    for attr, name, lim, unit, what in (("accel_bias", "ACC", 5, "m/s/s", "accelerometer"),
+                                        ("gyro_bias", "GYR", 0.5, "rad/s", "gyro")):
+        for k, axis in enumerate("XYZ"):
+            add(f"SIM_{name}_BIAS_{axis}", float(getattr(sens, attr, [0.0] * 3)[k]), -lim, lim,
+                f"{what} bias, payload {axis} (default: the seed's turn-on draw)",
+                lambda x, a=attr, k=k: set_bias(a, k, x), unit)
     flag("SIM_GPS_DISABLE", "1: the GPS gives no fix", lambda b: _set_if_present(sens, "gps_enabled", not b))
     add("SIM_GPS_FIX", s.gps_fix_type, 0, 6, "GPS fix type reported (3 = 3D)",
         lambda x: _set_if_present(sens, "gps_fix_type", int(x)), integer=True)
