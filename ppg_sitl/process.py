@@ -170,13 +170,13 @@ class VehicleProcess:
 
         # logs
         self.tlog: TlogWriter | None = None
-        stamp = time.strftime("%Y%m%d-%H%M%S")
         logdir = Path(cfg.log_dir)
+        base = _log_base(logdir, cfg.instance)
         if cfg.tlog:
-            self.tlog = TlogWriter(logdir / f"ppg-sitl-{stamp}-i{cfg.instance}.tlog")
+            self.tlog = TlogWriter(logdir / f"{base}.tlog")
         self._truth_csv = None
         if cfg.truth_log:
-            path = logdir / f"ppg-sitl-{stamp}-i{cfg.instance}-truth.csv"
+            path = logdir / f"{base}-truth.csv"
             self._truth_file = open(path, "w", newline="")  # noqa: SIM115
             self._truth_csv = csv.writer(self._truth_file)
             self._truth_csv.writerow(TRUTH_COLUMNS)
@@ -361,6 +361,7 @@ class VehicleProcess:
     _TARGETED = {"target_system"}
 
     def poll_inputs(self) -> None:
+        self.mixer.wall = time.monotonic()
         budget = MAX_DATAGRAMS_PER_TICK
         per = max(1, budget // max(1, len(self.endpoints)))
         for ep in self.endpoints:
@@ -837,6 +838,16 @@ TRUTH_COLUMNS = ["t", "pos_ned_0", "pos_ned_1", "pos_ned_2", "vel_ned_0", "vel_n
                  "q_p_0", "q_p_1", "q_p_2", "q_p_3", "euler_p_0", "euler_p_1", "euler_p_2",
                  "omega_p_0", "omega_p_1", "omega_p_2", "airspeed_m_s", "alpha_c", "beta_c",
                  "theta_pc", "psi_pc", "alt_msl_m", "delta_left", "delta_right", "thrust_N"]
+
+
+def _log_base(logdir: Path, instance: int) -> str:
+    """``ppg-sitl-YYYYmmdd-HHMMSS-iN``, with a -2, -3... suffix rather than overwrite a log."""
+    base = f"ppg-sitl-{time.strftime('%Y%m%d-%H%M%S')}-i{instance}"
+    name, n = base, 1
+    while (logdir / f"{name}.tlog").exists() or (logdir / f"{name}-truth.csv").exists():
+        n += 1
+        name = f"{base}-{n}"
+    return name
 
 
 def _fin(x) -> float:
