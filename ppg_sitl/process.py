@@ -626,6 +626,7 @@ class VehicleProcess:
             health &= ~S.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
         if self.failed or health != present:
             health &= ~S.MAV_SYS_STATUS_PREARM_CHECK
+        health |= S.MAV_SYS_STATUS_GEOFENCE  # no fence, never breached: MAVProxy says "fence breach" when clear
         b = act.battery
         volt = _u16(_fin(b.voltage_V) * 1000)
         cur = _i16(_fin(b.current_A) * 100)
