@@ -409,7 +409,7 @@ class VehicleProcess:
             if self._after_ack is not None:
                 self._after_ack()
         elif typ.startswith("MISSION_"):
-            self.mission_proto.handle(t, msg)
+            self.mission_proto.handle(time.monotonic(), msg)  # protocol timeouts run on the wall clock
         elif typ == "RC_CHANNELS_OVERRIDE":
             self.mixer.rc_override(t, msg)
         elif typ == "MANUAL_CONTROL":
@@ -724,7 +724,7 @@ class VehicleProcess:
         if self.t + 1e-9 >= self.streams._earliest:
             self._telemetry()
         if self.k & 3 == 0:
-            self.mission_proto.poll(self.t)
+            self.mission_proto.poll(self.mixer.wall if self.mixer.wall is not None else time.monotonic())
             if self.param_proto.pending:
                 self.param_proto.pump(20)
             if self.k & 63 == 0:

@@ -78,6 +78,7 @@ class MissionProtocol:
         self._up = (peer, mtype, count, items, seq, t + self.ITEM_TIMEOUT_S, tries)
 
     def handle(self, t: float, msg) -> bool:
+        """``t`` is the wall clock: the item timeouts are the link's, not the simulation's."""
         typ = msg.get_type()
         peer = (msg.get_srcSystem(), msg.get_srcComponent())
         mtype = int(getattr(msg, "mission_type", 0))

@@ -1,0 +1,68 @@
+"""Mission upload and download over UDP against the vehicle in lock-step (--speedup max).
+
+The item timeouts belong to the link: a client that takes its time between
+items (as a GCS on a slow radio does) must not see its upload cancelled
+because hundreds of simulated seconds went by.
+"""
+
+from __future__ import annotations
+
+import time
+
+from ppg_sitl.mavlink.dialect import mavlink as M
+from ppg_sitl.mavlink.testing import SitlVehicle
+
+
+def _items(n):
+    lat0, lon0 = 473977420, 85455940
+    return [(i, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 20.0, 0, 0,
+             lat0 + 1000 * i, lon0 + 1500 * i, 100.0 + i) for i in range(n)]
+
+
+def test_slow_upload_in_lockstep_then_download_and_clear():
+    with SitlVehicle("--speedup", "max", "--start-agl", "3000") as v:
+        assert v.wait_heartbeat() is not None
+        # a slow client cannot drain 100x telemetry: keep only the heartbeat
+        v.mav.request_data_stream_send(v.sysid, 1, M.MAV_DATA_STREAM_ALL, 0, 0)
+        v.set_interval(M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION, 0)  # off
+        v.collect(0.5)
+        items = _items(4)
+        v.mav.mission_count_send(v.sysid, 1, len(items), 0)
+        got = []
+        deadline = time.monotonic() + 20
+        ack = None
+        while ack is None and time.monotonic() < deadline:
+            m = v.recv(["MISSION_REQUEST_INT", "MISSION_ACK"], 5)
+            assert m is not None
+            if m.get_type() == "MISSION_ACK":
+                ack = m
+                break
+            time.sleep(0.3)  # a slow client: minutes of simulated time pass between items
+            v.mav.mission_item_int_send(v.sysid, 1, *items[m.seq], 0)
+            got.append(m.seq)
+        assert ack is not None and ack.type == M.MAV_MISSION_ACCEPTED, (ack, got)
+        assert sorted(set(got)) == [0, 1, 2, 3]
+        # download: count, then each item as MISSION_ITEM_INT with the same content
+        v.mav.mission_request_list_send(v.sysid, 1, 0)
+        cnt = v.recv("MISSION_COUNT", 5)
+        assert cnt.count == 4
+        for i in range(4):
+            v.mav.mission_request_int_send(v.sysid, 1, i, 0)
+            m = v.recv("MISSION_ITEM_INT", 5, cond=lambda m, i=i: m.seq == i)
+            assert m is not None and (m.x, m.y, m.command) == (items[i][9], items[i][10], M.MAV_CMD_NAV_WAYPOINT)
+            assert abs(m.z - items[i][11]) < 1e-4
+        v.mav.mission_ack_send(v.sysid, 1, M.MAV_MISSION_ACCEPTED, 0)
+        # a client that goes away mid-upload: the vehicle re-requests, then cancels; the mission stays
+        v.mav.mission_count_send(v.sysid, 1, 2, 0)
+        reqs = v.collect(4.0, ["MISSION_REQUEST_INT", "MISSION_ACK"])
+        seqs = [m.seq for m in reqs if m.get_type() == "MISSION_REQUEST_INT"]
+        acks = [m.type for m in reqs if m.get_type() == "MISSION_ACK"]
+        assert seqs and set(seqs) == {0} and 3 <= len(seqs) <= 6
+        assert acks == [M.MAV_MISSION_OPERATION_CANCELLED]
+        v.mav.mission_request_list_send(v.sysid, 1, 0)
+        assert v.recv("MISSION_COUNT", 5).count == 4
+        v.mav.mission_clear_all_send(v.sysid, 1, 0)
+        assert v.recv("MISSION_ACK", 5).type == M.MAV_MISSION_ACCEPTED
+        v.mav.mission_request_list_send(v.sysid, 1, 0)
+        assert v.recv("MISSION_COUNT", 5).count == 0
+        assert v.alive()
