@@ -804,11 +804,10 @@ class VehicleProcess:
                 if self.k % io_every == 0:
                     self.poll_inputs()
                 self.step()
-                if self.k % 400 == 0:
-                    if self.tlog is not None:
-                        self.tlog.maybe_flush(mono())
-                    if realtime:
-                        self._report_misses()
+                if self.tlog is not None and (realtime or self.k % 400 == 0):
+                    self.tlog.maybe_flush(mono())  # twice a wall second, whatever the speed
+                if realtime and self.k % 400 == 0:
+                    self._report_misses()
         finally:
             self.counts["steps"] = self.k
             self.counts["wall_s"] = perf() - wall0
