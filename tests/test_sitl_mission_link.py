@@ -66,3 +66,25 @@ def test_slow_upload_in_lockstep_then_download_and_clear():
         v.mav.mission_request_list_send(v.sysid, 1, 0)
         assert v.recv("MISSION_COUNT", 5).count == 0
         assert v.alive()
+
+
+def test_killed_vehicle_loses_at_most_a_second_of_tlog(tmp_path):
+    import signal
+
+    from pymavlink import mavutil
+
+    with SitlVehicle("--speedup", "1", log_dir=str(tmp_path)) as v:
+        assert v.wait_heartbeat() is not None
+        v.collect(3.0)
+        v.proc.send_signal(signal.SIGKILL)  # no clean shutdown, no final flush
+        killed_at = time.time()
+        v.proc.wait(10)
+    log = mavutil.mavlink_connection(str(next(tmp_path.glob("*.tlog"))), dialect="development")
+    last = 0.0
+    n = 0
+    while (m := log.recv_match()) is not None:
+        last = m._timestamp
+        n += 1
+    assert n > 50
+    # real time: the tlog's simulated timestamps track the wall clock
+    assert killed_at - last < 1.0 + 0.3, killed_at - last
