@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 from .dynamics import IN, IPHI, IPSI, IPSPC, IQPC, IRPC, ITHE, ITHPC, derivatives
-from .frames import C_bn, T_pc, cross
+from .frames import C_bn, C_bn_t, T_pc, T_pc_t, cross, mt_v, v3, v_add, v_cross
 
 
 @njit(cache=True)
@@ -53,10 +53,55 @@ def payload_kinematics(X, l_c, l_p):
 
 
 @njit(cache=True)
+def _mt_m(A, B):
+    """A^T B for row-major 9-tuples."""
+    return (A[0] * B[0] + A[3] * B[3] + A[6] * B[6],
+            A[0] * B[1] + A[3] * B[4] + A[6] * B[7],
+            A[0] * B[2] + A[3] * B[5] + A[6] * B[8],
+            A[1] * B[0] + A[4] * B[3] + A[7] * B[6],
+            A[1] * B[1] + A[4] * B[4] + A[7] * B[7],
+            A[1] * B[2] + A[4] * B[5] + A[7] * B[8],
+            A[2] * B[0] + A[5] * B[3] + A[8] * B[6],
+            A[2] * B[1] + A[5] * B[4] + A[8] * B[7],
+            A[2] * B[2] + A[5] * B[5] + A[8] * B[8])
+
+
+@njit(cache=True)
+def _joint_offset_t(X, l_c, l_p):
+    """Payload CG relative to the canopy CG in Sigma_c (eq. 1) and its rate there, as 3-tuples."""
+    th = X[ITHPC]
+    ps = X[IPSPC]
+    q_pc = X[IQPC]
+    r_pc = X[IRPC]
+    st, ct, sp, cp = math.sin(th), math.cos(th), math.sin(ps), math.cos(ps)
+    r = (l_p * st * cp, l_p * st * sp, l_p * ct + l_c)
+    r_dot = (l_p * ct * cp * q_pc - l_p * st * sp * r_pc,
+             l_p * ct * sp * q_pc + l_p * st * cp * r_pc,
+             -l_p * st * q_pc)
+    return r, r_dot
+
+
+@njit(cache=True)
+def payload_kinematics_t(X, l_c, l_p):
+    """:func:`payload_kinematics` without heap allocation: (r_ned, v_p_ned, C_pn, omega_p, C_cn),
+    3-vectors as 3-tuples and matrices as row-major 9-tuples (:mod:`ppg_sitl.frames`)."""
+    r, r_dot = _joint_offset_t(X, l_c, l_p)
+    w_c = v3(X, 3)
+    V_pc = v_add(v_add(v3(X, 0), v_cross(w_c, r)), r_dot)
+    C_cn = C_bn_t(X[IPHI], X[ITHE], X[IPSI])
+    T = T_pc_t(X[ITHPC], X[IPSPC])
+    C_pn = _mt_m(T, C_cn)
+    w_p = mt_v(T, (w_c[0], w_c[1], w_c[2] + X[IRPC]))
+    w_p = (w_p[0], w_p[1] + X[IQPC], w_p[2])
+    return mt_v(C_cn, r), mt_v(C_cn, V_pc), C_pn, w_p, C_cn
+
+
+@njit(cache=True)
 def payload_down(X, l_c, l_p):
     """NED down coordinate of the payload CG (for the ground check)."""
-    r_ned, _, _, _, _, _ = payload_kinematics(X, l_c, l_p)
-    return X[IN + 2] + r_ned[2]
+    r, _ = _joint_offset_t(X, l_c, l_p)
+    C = C_bn_t(X[IPHI], X[ITHE], X[IPSI])
+    return X[IN + 2] + (C[2] * r[0] + C[5] * r[1] + C[8] * r[2])
 
 
 @njit(cache=True)

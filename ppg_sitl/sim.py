@@ -12,6 +12,12 @@ vector.  Each step:
    of attack inside its limits, no Euler singularity) and against the
    ground (flat ground at the home elevation).
 
+Steps 2-4 (and the air density) run in one compiled call,
+:func:`~ppg_sitl.stepper_kernel.physics_step`; a steady wind field is sampled
+once and then only checked for changes, a non-steady one (turbulence, gusts)
+is sampled in Python every step.  :meth:`Simulation.truth` is one compiled
+call, :func:`~ppg_sitl.stepper_kernel.truth_vector`, sliced into the record.
+
 Status: ``flying``, ``landed`` (touchdown recorded in :attr:`touchdown`) or
 ``failed`` (left the model's domain; :attr:`status_text` says why).  After
 landing or failure the state is frozen and time goes on.
@@ -20,18 +26,46 @@ landing or failure the state is frozen and time goes on.
 from __future__ import annotations
 
 import math
+from operator import itemgetter
 
 import numpy as np
 
-from .actuators import Actuators
-from .atmosphere import WindField, isa
-from .dynamics import IN, IPHI, IPSI, IPSPC, ITHE, ITHPC
-from .frames import C_bn, euler_from_C_bn, quat_from_C_nb
-from .integrate import rk4_step
+from .actuators import Actuators, actuators_step
+from .atmosphere import WindField
+from .dynamics import IN, IPSI
 from .model import Model
-from .packing import G0, L_C, L_P
-from .payload import domain_code, payload_acceleration, payload_down, payload_kinematics
+from .packing import L_C, L_P
+from .payload import payload_kinematics
 from .sensors import SensorSuite
+from .stepper_kernel import (
+    K_AIRSPEED,
+    K_AMAX,
+    K_AMIN,
+    K_DT,
+    K_HOME_ALT,
+    K_LC,
+    K_LP,
+    K_VALUE,
+    K_VP,
+    N_K,
+    STEP_BAD_POWER,
+    STEP_LANDED,
+    T_ACC,
+    T_EULER_C,
+    T_EULER_P,
+    T_OMEGA_C,
+    T_OMEGA_P,
+    T_POS,
+    T_Q,
+    T_SCALARS,
+    T_SF,
+    T_V_C,
+    T_VAIR_P,
+    T_VEL,
+    T_WIND,
+    physics_step,
+    truth_vector,
+)
 from .trim import trim_glide
 from .truth import Truth
 from .vehicle import Vehicle
@@ -66,6 +100,14 @@ class Simulation:
         self._l_p = self.model.P[L_P]
         self._a_lim = (math.radians(vehicle.aerodynamics.alpha_min_deg),
                        math.radians(vehicle.aerodynamics.alpha_max_deg))
+        k = np.zeros(N_K)  # constants and outputs of the compiled step (stepper_kernel.K_*)
+        k[K_DT] = self.dt
+        k[K_HOME_ALT] = self.home[2]
+        k[K_LC] = self._l_c
+        k[K_LP] = self._l_p
+        k[K_AMIN], k[K_AMAX] = self._a_lim
+        self._k = k
+        self._u_ground = np.zeros(3)
         self.t = 0.0
         self.steps = 0
         self.reset(start_agl_m)
@@ -88,54 +130,52 @@ class Simulation:
         self.status = "flying"
         self.status_text = "flying"
         self.touchdown: dict | None = None
-        self._frozen_truth: Truth | None = None
+
+    @property
+    def _airspeed(self) -> float:
+        """Canopy airspeed after the last step: the airspeed the actuators see in the next."""
+        return self._k.item(K_AIRSPEED)
+
+    @_airspeed.setter
+    def _airspeed(self, value: float) -> None:
+        self._k[K_AIRSPEED] = value
 
     # --- stepping ------------------------------------------------------------
     def step(self) -> None:
         """Advance one physics step with the present actuator commands."""
-        dt = self.dt
         if self.status != "flying":
-            self.actuators.step(dt, 0.0, self.env[0])
-            self.t += dt
+            act = self.actuators
+            if not actuators_step(act.state, act.pvec, self.dt, 0.0, self.env.item(0), self._u_ground):
+                act.raise_bad_demand()
+            self.t += self.dt
             self.steps += 1
             return
-        X = self.X
-        _, _, rho = isa(self.home[2] - X[IN + 2])
-        V_air = self._airspeed
-        w, w_rate = self._sample_wind(dt, max(0.0, -X[IN + 2]), V_air)
-        dl, dr, thrust = self.actuators.step(dt, V_air, rho)
-        u = self.u
-        u[0] = thrust
-        u[1] = dl
-        u[2] = dr
+        wf = self.wind
+        if not (wf.is_steady and (wf.speed_m_s, wf.from_deg, wf.vertical_m_s) == self._wind_key):
+            self._sample_wind()
+        act = self.actuators
+        code = physics_step(self.X, self.u, self.env, self.model.P, self.model.extra, act.state, act.pvec,
+                            self._k)
+        if code == STEP_BAD_POWER:
+            act.raise_bad_demand()
+        self.t += self.dt
+        self.steps += 1
+        if code:
+            if code == STEP_LANDED:
+                self._touch_down(self._k[K_VP:K_VP + 3])
+            else:
+                self.status = "failed"
+                self.status_text = _DOMAIN_TEXT[code](self._k.item(K_VALUE))
+
+    def _sample_wind(self) -> None:
+        """Sample the wind field into env; a steady field without turbulence or gusts is sampled once
+        (until its steady attributes change)."""
+        wf = self.wind
+        w, w_rate = wf.sample(self.t, self.dt, max(0.0, -self.X.item(IN + 2)), self._airspeed)
+        self._wind_key = (wf.speed_m_s, wf.from_deg, wf.vertical_m_s) if wf.is_steady else None
         env = self.env
-        env[0] = rho
         env[1:4] = w
         env[4:7] = w_rate
-        Xn = rk4_step(X, u, env, self.model.P, self.model.extra, dt)
-        self.t += dt
-        self.steps += 1
-        code, value = domain_code(Xn, env[1:4], self._a_lim[0], self._a_lim[1])
-        if code:
-            self.status = "failed"
-            self.status_text = _DOMAIN_TEXT[code](value)
-            return
-        self._airspeed = value
-        self.X = Xn
-        if payload_down(Xn, self._l_c, self._l_p) >= 0.0:
-            _, v_p, _, _, _, _ = payload_kinematics(Xn, self._l_c, self._l_p)
-            self._touch_down(v_p)
-
-    def _sample_wind(self, dt, agl, V_air):
-        """The wind field's sample; a steady field without turbulence or gusts is sampled once."""
-        wf = self.wind
-        steady = wf.is_steady
-        key = (wf.speed_m_s, wf.from_deg, wf.vertical_m_s)
-        if steady and key == self._wind_key:
-            return self.env[1:4], self.env[4:7]
-        w, w_rate = wf.sample(self.t, dt, agl, V_air)
-        self._wind_key = key if steady else None
-        return w, w_rate
 
     def _touch_down(self, v_p: np.ndarray) -> None:
         self.touchdown = {"t": self.t, "vertical_m_s": float(v_p[2]),
@@ -143,49 +183,33 @@ class Simulation:
         self.status = "landed"
         self.status_text = (f"touchdown: vertical {v_p[2]:.2f} m/s, horizontal "
                             f"{math.hypot(v_p[0], v_p[1]):.2f} m/s")
-        self._frozen_truth = None
 
     # --- outputs -------------------------------------------------------------
     def truth(self) -> Truth:
-        """The true state at the present time (payload-centred, see :class:`~ppg_sitl.truth.Truth`)."""
-        X = self.X
-        dpos, v_p, C_pn, w_p, T, C_cn = payload_kinematics(X, self._l_c, self._l_p)
-        pos = X[IN:IN + 3] + dpos
-        wind = self.env[1:4].copy()
-        if self.status == "flying":
-            acc = payload_acceleration(X, self.u, self.env, self.model.P, self.model.extra, self._l_c,
-                                       self._l_p)
-            v_air_c = X[0:3] - C_cn @ wind
-        else:
-            # resting on the ground: upright payload at the touchdown heading
-            pos = pos.copy()
-            pos[2] = 0.0
-            yaw = euler_from_C_bn(C_pn)[2]
-            C_pn = C_bn(0.0, 0.0, yaw)
-            v_p = np.zeros(3)
-            acc = np.zeros(3)
-            w_p = np.zeros(3)
-            v_air_c = -C_cn @ wind
-        sf = C_pn @ (acc - np.array([0.0, 0.0, G0]))
-        V = float(np.linalg.norm(v_air_c))
-        alpha = math.atan2(v_air_c[2], v_air_c[0]) if V > 1e-6 else 0.0
-        beta = math.asin(max(-1.0, min(1.0, v_air_c[1] / V))) if V > 1e-6 else 0.0
-        alt = self.home[2] - pos[2]
-        return Truth(
-            t=self.t, pos_ned=pos, vel_ned=v_p, acc_ned=acc, q_p=quat_from_C_nb(C_pn.T),
-            euler_p=euler_from_C_bn(C_pn), omega_p=w_p, specific_force_p=sf,
-            v_air_p=C_pn @ (v_p - wind), wind_ned=wind, airspeed_m_s=V, alpha_c=alpha, beta_c=beta,
-            euler_c=np.array([X[IPHI], X[ITHE], X[IPSI]]), omega_c=X[3:6].copy(), v_c=X[0:3].copy(),
-            theta_pc=float(X[ITHPC]), psi_pc=float(X[IPSPC]), alt_msl_m=float(alt),
-            rho_kg_m3=float(isa(float(alt))[2]), delta_left=float(self.u[1]), delta_right=float(self.u[2]),
-            thrust_N=float(self.u[0]), on_ground=self.status == "landed",
-        )
+        """The true state at the present time (payload-centred, see :class:`~ppg_sitl.truth.Truth`).
+
+        After touchdown or a failure: resting on the ground, upright at the last heading."""
+        status = self.status
+        b = truth_vector(self.X, self.u, self.env, self.model.P, self.model.extra, self._k, status == "flying")
+        pos, vel, acc, q, eul_p, w_p, sf, v_air_p, wind, eul_c, w_c, v_c, sc = _TRUTH_SLICES(b)
+        V, alpha, beta, th_pc, ps_pc, alt, rho, dl, dr, thrust = sc.tolist()
+        return Truth.from_fields({
+            "t": self.t, "pos_ned": pos, "vel_ned": vel, "acc_ned": acc, "q_p": q, "euler_p": eul_p,
+            "omega_p": w_p, "specific_force_p": sf, "v_air_p": v_air_p, "wind_ned": wind, "airspeed_m_s": V,
+            "alpha_c": alpha, "beta_c": beta, "euler_c": eul_c, "omega_c": w_c, "v_c": v_c, "theta_pc": th_pc,
+            "psi_pc": ps_pc, "alt_msl_m": alt, "rho_kg_m3": rho, "delta_left": dl, "delta_right": dr,
+            "thrust_N": thrust, "on_ground": status == "landed"})
 
     @property
     def state(self) -> np.ndarray:
         """A copy of the 16-entry model state (for logs and tests)."""
         return self.X.copy()
 
+
+_TRUTH_SLICES = itemgetter(*(slice(i, i + 3) for i in (T_POS, T_VEL, T_ACC)), slice(T_Q, T_Q + 4),
+                           *(slice(i, i + 3) for i in (T_EULER_P, T_OMEGA_P, T_SF, T_VAIR_P, T_WIND, T_EULER_C,
+                                                       T_OMEGA_C, T_V_C)),
+                           slice(T_SCALARS, T_SCALARS + 10))
 
 _DOMAIN_TEXT = {
     1: lambda v: "simulation left the model's domain: non-finite state",

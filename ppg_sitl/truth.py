@@ -40,3 +40,15 @@ class Truth:
     delta_right: float          #: right brake deflection (pull / chord)
     thrust_N: float             #: thrust along X_p, N
     on_ground: bool             #: the payload is resting on the ground
+
+    @classmethod
+    def from_fields(cls, fields: dict) -> Truth:
+        """The record holding ``fields``, a dict with exactly the dataclass fields (taken over, not copied).
+
+        The same object ``Truth(**fields)`` gives, without the frozen
+        dataclass ``__init__``'s per-field ``object.__setattr__`` (the
+        simulator builds one of these per physics step or more).
+        """
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "__dict__", fields)
+        return obj

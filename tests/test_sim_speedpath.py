@@ -24,7 +24,7 @@ from ppg_sitl.frames import C_bn, euler_from_C_bn
 from ppg_sitl.integrate import rk4_step
 from ppg_sitl.model import Model
 from ppg_sitl.packing import G0, L_C, L_P
-from ppg_sitl.payload import domain_code, payload_acceleration, payload_down, payload_kinematics
+from ppg_sitl.payload import domain_code, payload_acceleration, payload_kinematics
 from ppg_sitl.sim import Simulation
 from ppg_sitl.trim import trim_glide
 from ppg_sitl.vehicle import load_vehicle
@@ -212,7 +212,7 @@ class RefSimulation:
             return
         self.airspeed = value
         self.X = Xn
-        if payload_down(Xn, self.l_c, self.l_p) >= 0.0:
+        if Xn[IN + 2] + payload_kinematics(Xn, self.l_c, self.l_p)[0][2] >= 0.0:
             v_p = payload_kinematics(Xn, self.l_c, self.l_p)[1]
             self.touchdown = {"t": self.t, "vertical_m_s": float(v_p[2]),
                               "horizontal_m_s": float(math.hypot(v_p[0], v_p[1]))}
