@@ -169,8 +169,11 @@ class ParamProtocol:
                 self._error(msg, name, -1, mavlink.MAV_PARAM_ERROR_DOES_NOT_EXIST)
                 return True
             ok, why = self.store.set(name, msg.param_value)
-            if not ok and self.log_event is not None:
-                self.log_event(f"PARAM_SET {name} refused: {why}")
+            if not ok:
+                if self.log_event is not None:
+                    self.log_event(f"PARAM_SET {name} refused: {why}")
+                # PARAM_ERROR first: a client that knows it (MAVSDK) stops resending at once
+                self._error(msg, name, -1, mavlink.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE)
             self.broadcast(self.value_msg(i))  # new value, or the old one when refused
             return True
         return False
