@@ -111,6 +111,17 @@ class Simulation:
         self.t = 0.0
         self.steps = 0
         self.reset(start_agl_m)
+        self._load_kernels()
+
+    def _load_kernels(self) -> None:
+        """Call the compiled kernels once on scratch copies: loading them from numba's cache (or
+        compiling them) then happens here, not in the first step of a real-time loop."""
+        act = self.actuators
+        P, extra = self.model.P, self.model.extra
+        env = self.env.copy()
+        physics_step(self.X.copy(), self.u.copy(), env, P, extra, act.state.copy(), act.pvec, self._k.copy())
+        actuators_step(act.state.copy(), act.pvec, self.dt, 0.0, env.item(0), self._u_ground.copy())
+        truth_vector(self.X, self.u, self.env, P, extra, self._k, True)
 
     # --- set-up ------------------------------------------------------------
     def reset(self, start_agl_m: float = 150.0) -> None:

@@ -72,7 +72,8 @@ def physics_step(X, u, env, P, extra, act_s, act_p, k):
         k[K_VALUE] = value
         return code
     k[K_AIRSPEED] = value
-    X[:] = Xn
+    for i in range(N_STATE):  # (a loop: slice assignment compiles a costly shape-error path)
+        X[i] = Xn[i]
     l_c = k[K_LC]
     l_p = k[K_LP]
     if payload_down(X, l_c, l_p) >= 0.0:
