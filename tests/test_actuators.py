@@ -195,3 +195,65 @@ def test_actuators_no_thrust_on_empty_or_failed_battery():
     b.battery.failed = True
     b.step(0.01, 0.0, 1.225)
     assert b.step(0.01, 0.0, 1.225)[2] == 0.0
+
+
+def test_open_circuit_curve_is_np_interp_exactly():
+    from ppg_sitl.actuators import _OCV, _SOC, _ocv_fraction
+
+    x = np.concatenate([np.random.default_rng(1).random(2000), _SOC, [0.0, 1.0, 0.05 + 1e-17]])
+    assert all(_ocv_fraction(v) == np.interp(v, _SOC, _OCV) for v in x)
+
+
+def test_actuator_objects_are_views_of_the_shared_vectors():
+    from ppg_sitl import actuators as A
+
+    a = Actuators(_vehicle())
+    a.left.stuck = True
+    a.right.broken = 1
+    a.motor.failed = True
+    a.battery.consumed_mAh = 123.0
+    s = a.state
+    assert s[A.S_LEFT + A.SV_STUCK] == 1.0 and s[A.S_RIGHT + A.SV_BROKEN] == 1.0
+    assert s[A.S_MOTOR + A.SM_FAILED] == 1.0 and s[A.S_BATTERY + A.SB_CONSUMED] == 123.0
+    assert a.left.stuck is True and a.right.broken is True and a.left.broken is False
+    s[A.S_RIGHT + A.SV_POS] = 0.2
+    assert a.right.position == 0.2 and isinstance(a.right.position, float)
+    a.motor.failed = False
+    a.command(0.0, 0.0, 1.0)
+    a.step(1.0, 0.0, 1.225)
+    assert a.motor.spool == s[A.S_MOTOR + A.SM_SPOOL] > 0.9
+    assert a.battery.consumed_mAh > 123.0
+    # parameters follow a replaced params section; avionics load is a setting too
+    a.motor.params = Motor(static_thrust_N=200.0)
+    assert a.motor.thrust_curve(1.0, 0.0, 1.225) == pytest.approx(200.0)
+    a.avionics_W = 0.0
+    a.command(0.0, 0.0, 0.0)
+    a.motor.spool = 0.0
+    a.step(0.1, 0.0, 1.225)
+    assert a.battery.power_W == 0.0
+
+
+def test_standalone_components_do_not_share_state():
+    b = Brakes()
+    s1, s2 = BrakeServo(b), BrakeServo(b)
+    s1.command(1.0)
+    s1.step(0.1)
+    assert s1.position > 0.0 and s2.position == 0.0 and s2.target == 0.0
+
+
+def test_bad_power_demand_raises_before_the_battery_moves():
+    a = Actuators(_vehicle())
+    a.step(0.1, 0.0, 1.225)
+    consumed = a.battery.consumed_mAh
+    a.avionics_W = math.nan
+    with pytest.raises(ValueError, match="battery power demand"):
+        a.step(0.1, 0.0, 1.225)
+    assert a.battery.consumed_mAh == consumed
+    a.avionics_W = -50.0
+    with pytest.raises(ValueError, match="battery power demand"):
+        a.step(0.1, 0.0, 1.225)
+    b = BatteryModel(Battery())
+    with pytest.raises(ValueError):
+        b.step(0.1, -1.0)
+    with pytest.raises(ValueError):
+        b.step(math.inf, 1.0)

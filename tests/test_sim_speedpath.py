@@ -396,3 +396,74 @@ def test_scenarios_exercise_what_they_claim():
     assert d.max() == pytest.approx(1.0 / 400.0)  # slew-rate limited
     rec = out["stuck_brake"][1]
     assert rec[3999, 17] == rec[300, 17] > 0.1  # held while stuck
+
+
+def test_allocation_free_payload_kinematics_matches_the_array_form():
+    from ppg_sitl.payload import payload_down, payload_kinematics_t
+
+    v = load_vehicle("default")
+    sim = Simulation(v)
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        X = sim.X + rng.normal(0.0, 0.3, 16)
+        r, vp, C_pn, w_p, _, C_cn = payload_kinematics(X, sim._l_c, sim._l_p)
+        r_t, vp_t, C_pn_t, w_p_t, C_cn_t = payload_kinematics_t(X, sim._l_c, sim._l_p)
+        np.testing.assert_allclose(r_t, r, rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(vp_t, vp, rtol=1e-14, atol=1e-13)
+        np.testing.assert_allclose(np.reshape(C_pn_t, (3, 3)), C_pn, atol=1e-15)
+        np.testing.assert_allclose(np.reshape(C_cn_t, (3, 3)), C_cn, atol=1e-15)
+        np.testing.assert_allclose(w_p_t, w_p, rtol=1e-14, atol=1e-14)
+        assert payload_down(X, sim._l_c, sim._l_p) == pytest.approx(X[IN + 2] + r[2], rel=1e-14, abs=1e-12)
+
+
+def test_truth_from_fields_is_the_dataclass_record():
+    from dataclasses import asdict, replace
+
+    from ppg_sitl.truth import Truth
+
+    tr = Simulation(load_vehicle("default")).truth()
+    fields = {k: getattr(tr, k) for k in Truth.__dataclass_fields__}
+    assert len(vars(tr)) == len(fields)
+    same = Truth(**fields)
+    assert set(asdict(tr)) == set(asdict(same))
+    assert repr(tr) == repr(same)
+    assert replace(tr, t=1.0).t == 1.0
+    with pytest.raises(AttributeError):  # still frozen
+        tr.t = 2.0
+
+
+def test_bad_power_demand_raises_and_time_stands_still():
+    sim = Simulation(load_vehicle("default"))
+    sim.step()
+    t, X = sim.t, sim.state
+    sim.actuators.avionics_W = math.nan
+    with pytest.raises(ValueError, match="battery power demand"):
+        sim.step()
+    assert sim.t == t and sim.steps == 1
+    np.testing.assert_array_equal(sim.X, X)
+
+
+def test_steady_wind_sampled_once_until_it_changes():
+    calls = []
+
+    class Counting(WindField):
+        def sample(self, *a):
+            calls.append(a)
+            return super().sample(*a)
+
+    w = Counting(3.0, 0.0)
+    sim = Simulation(load_vehicle("default"), wind=w)
+    for _ in range(10):
+        sim.step()
+    assert len(calls) == 1
+    np.testing.assert_allclose(sim.env[1:4], [-3.0, 0.0, 0.0], atol=1e-15)
+    w.from_deg = 90.0
+    sim.step()
+    sim.step()
+    assert len(calls) == 2
+    np.testing.assert_allclose(sim.env[1:4], [0.0, -3.0, 0.0], atol=1e-12)
+    w.turbulence_sigma_m_s = 0.5
+    for _ in range(3):
+        sim.step()
+    assert len(calls) == 5
+    assert sim.truth().wind_ned[1] != -3.0
