@@ -233,13 +233,23 @@ def test_param_set_echoed_and_takes_effect(rig):
     assert mp.wait(r"SIM_WIND_SPD = 5\.0+$", 10, mark), _why(mp, mark)
     pv = api.get_param("SIM_WIND_SPD")
     assert pv is not None and pv.param_value == pytest.approx(5.0)
-    # 5 m/s from the north (SIM_WIND_DIR 0): the ground velocity moves 5 m/s south
+    # 5 m/s from the north (SIM_WIND_DIR 0) on a vehicle gliding north (home heading 0): at once
+    # airspeed - groundspeed = 5 m/s of headwind, and the ground velocity falls (by 5 m/s once the
+    # glide has settled, ~10 s)
     time.sleep(5.0)
-    vx0 = [m.vx / 100 for m in api.history("GLOBAL_POSITION_INT", t_before, t_set)]
-    vx1 = [m.vx / 100 for m in api.history("GLOBAL_POSITION_INT", t_set + 3.0)]
-    assert len(vx0) > 5 and len(vx1) > 5
-    dv = sum(vx1) / len(vx1) - sum(vx0) / len(vx0)
-    assert -7.0 < dv < -3.0, dv
+
+    def mean(xs):
+        assert len(xs) > 3
+        return sum(xs) / len(xs)
+
+    hud0, hud1 = api.history("VFR_HUD", t_before, t_set), api.history("VFR_HUD", t_set + 1.0)
+    assert all(abs((h.heading + 180) % 360 - 180) < 30 for h in hud0 + hud1), [h.heading for h in hud1]
+    head0 = mean([h.airspeed - h.groundspeed for h in hud0])
+    head1 = mean([h.airspeed - h.groundspeed for h in hud1])
+    assert abs(head0) < 1.0 and 3.5 < head1 < 6.5, (head0, head1)
+    dv = (mean([m.vx / 100 for m in api.history("GLOBAL_POSITION_INT", t_set + 3.0)])
+          - mean([m.vx / 100 for m in api.history("GLOBAL_POSITION_INT", t_before, t_set)]))
+    assert -7.0 < dv < -2.0, dv
     # a refused value: MAVProxy retries, gets the old value back and says so; the vehicle tells why
     mark = mp.send("param set SIM_WIND_SPD 100")
     assert mp.wait(r"Failed to set SIM_WIND_SPD to 100 \(invalid returned value 5\.0", 10, mark), \
