@@ -40,11 +40,9 @@ import numpy as np
 from .mavlink.commands import CommandDispatcher
 from .mavlink.dialect import mavlink, new_codec
 from .mavlink.endpoint import TlogWriter, UdpEndpoint
+from .mavlink.ftp import ftp_nak
 from .mavlink.gcs_link import GcsLink
 from .mavlink.inputs import (
-    FUNC_BRAKE_LEFT,
-    FUNC_BRAKE_RIGHT,
-    FUNC_THROTTLE,
     ActuatorCommand,
     InputMixer,
 )
@@ -54,6 +52,7 @@ from .mavlink.params import ParamProtocol, ParamStore
 from .mavlink.signing import Signing
 from .mavlink.sitl_params import build_param_defs
 from .mavlink.telemetry import StreamScheduler, statustext_msgs
+from .mavlink.vehicle_telemetry import VehicleTelemetry
 
 M = mavlink
 log = logging.getLogger("ppg_sitl.process")
@@ -185,6 +184,7 @@ class VehicleProcess:
         # protocol pieces
         self.mixer = InputMixer(event=self.event)
         self.streams = StreamScheduler(min_interval_s=self.dt)
+        self.telemetry = VehicleTelemetry(self)
         self.gcs_link = GcsLink(on_change=self._gcs_link_change)
         self._reply_ep: UdpEndpoint | None = None
         self.missions = MissionStore()
@@ -201,7 +201,7 @@ class VehicleProcess:
         self.gps_sample = None
         self._truth = None
         self._last_status = sim.status
-        self._command = ActuatorCommand()
+        self.applied_command = ActuatorCommand()  #: what the actuators were last told
         self._next_fail_text = 0.0
         self._last_miss_report = 0.0
         self._misses_reported = 0
@@ -348,7 +348,7 @@ class VehicleProcess:
                 return M.MAV_RESULT_DENIED
             self.home = (float(lat), float(lon), float(alt))
         self.event(f"Home set to {self.home[0]:.7f}, {self.home[1]:.7f}, {self.home[2]:.1f} m")
-        self.send(self._msg(M.MAVLINK_MSG_ID_HOME_POSITION))
+        self._send_stream(M.MAVLINK_MSG_ID_HOME_POSITION)
         return M.MAV_RESULT_ACCEPTED
 
     def _autopilot_version(self):
@@ -422,7 +422,9 @@ class VehicleProcess:
             self.streams.request_data_stream(int(msg.req_stream_id), int(msg.req_message_rate),
                                              bool(msg.start_stop), t)
         elif typ == "FILE_TRANSFER_PROTOCOL":
-            self._ftp_nak(msg)
+            nak = ftp_nak(msg)
+            if nak is not None:
+                self.reply(nak)
         elif typ == "HEARTBEAT":
             self.gcs_link.heartbeat(t, msg)
         elif typ == "SET_MODE":
@@ -430,22 +432,6 @@ class VehicleProcess:
         elif typ == "SETUP_SIGNING":
             self.event(self.signing.setup_signing(msg), M.MAV_SEVERITY_NOTICE)
         self.counts["rejected_inputs"] = self.mixer.rejected
-
-    def _ftp_nak(self, msg) -> None:
-        p = bytes(msg.payload)
-        if len(p) < 12:
-            return
-        seq = p[0] | (p[1] << 8)
-        session, opcode = p[2], p[3]
-        if opcode in (128, 129):
-            return  # an ACK/NAK, not a request
-        err = 10 if opcode in (4, 6, 7) else 7  # FileNotFound for open/create, else UnknownCommand
-        out = bytearray(251)
-        nseq = (seq + 1) & 0xFFFF
-        out[0], out[1], out[2], out[3], out[4], out[5] = nseq & 0xFF, nseq >> 8, session, 129, 1, opcode
-        out[12] = err
-        self.reply(M.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(),
-                                                            list(out)))
 
     # ---------------------------------------------------------------- state
     def truth(self):
@@ -479,178 +465,9 @@ class VehicleProcess:
 
     # ---------------------------------------------------------------- telemetry
     def _send_stream(self, mid: int) -> None:
-        m = self._msg(mid)
+        m = self.telemetry.encode(mid)
         if m is not None:
             self.send(m)
-
-    def _msg(self, mid: int):  # noqa: C901 - one encoder per message
-        t = self.t
-        tb = int(t * 1000) & 0xFFFFFFFF
-        if mid == M.MAVLINK_MSG_ID_HEARTBEAT:
-            base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if self._armed() else 0)
-            if self.failed:
-                status = M.MAV_STATE_EMERGENCY
-            elif self.sim.status == "landed":
-                status = M.MAV_STATE_STANDBY
-            elif self.mixer._active == "trim" and (self.mixer.rc_cmd is not None or self.mixer.ext_cmd is not None):
-                status = M.MAV_STATE_CRITICAL  # failsafe
-            elif self.gcs_link.failsafe:
-                status = M.MAV_STATE_CRITICAL
-            else:
-                status = M.MAV_STATE_ACTIVE
-            cm = self.modes.current_custom_mode
-            return M.MAVLink_heartbeat_message(self.mav_type, M.MAV_AUTOPILOT_GENERIC, base, cm, status, 3)
-        if mid == M.MAVLINK_MSG_ID_CURRENT_MODE:
-            return self.modes.current_mode_msg()
-        if mid == M.MAVLINK_MSG_ID_SYSTEM_TIME:
-            return M.MAVLink_system_time_message(self.timestamp_us(), tb)
-        if mid == M.MAVLINK_MSG_ID_HOME_POSITION:
-            h = self.home
-            return M.MAVLink_home_position_message(int(round(h[0] * 1e7)), int(round(h[1] * 1e7)),
-                                                   int(round(h[2] * 1000)), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
-                                                   0.0, 0.0, 0.0, int(t * 1e6))
-        if mid == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
-            landed = M.MAV_LANDED_STATE_ON_GROUND if self.sim.status != "flying" else M.MAV_LANDED_STATE_IN_AIR
-            return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, landed)
-        if mid == M.MAVLINK_MSG_ID_SYS_STATUS:
-            return self._sys_status()
-        if mid == M.MAVLINK_MSG_ID_BATTERY_STATUS:
-            return self._battery_status()
-        if mid == M.MAVLINK_MSG_ID_MISSION_CURRENT:
-            return self.mission_proto.current_msg()
-        if mid == M.MAVLINK_MSG_ID_RC_CHANNELS:
-            pwm = [p if p else 0 for p in self.mixer.rc_pwm]
-            seen = self.mixer.rc_cmd is not None
-            rssi = 255 if self.mixer.rc_active else (0 if seen else 255)
-            return M.MAVLink_rc_channels_message(tb, 8 if seen else 0, *pwm[:18], rssi)
-        if mid == M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
-            cmd = self._command
-            vals = [0] * 16
-            for i, s in enumerate(self.mixer.cfg.servo):
-                if s.function == FUNC_BRAKE_LEFT:
-                    vals[i] = s.pwm(cmd.brake_left)
-                elif s.function == FUNC_BRAKE_RIGHT:
-                    vals[i] = s.pwm(cmd.brake_right)
-                elif s.function == FUNC_THROTTLE:
-                    vals[i] = s.pwm(cmd.throttle)
-            return M.MAVLink_servo_output_raw_message(int(t * 1e6) & 0xFFFFFFFF, 0, *vals)
-        if mid == M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT:
-            nav = getattr(self.autopilot, "nav_controller_output", None)
-            return nav() if callable(nav) else None
-        if self.failed:
-            return None  # no state telemetry from a stopped vehicle (never NaN)
-        tr = self.truth()
-        if mid == M.MAVLINK_MSG_ID_ATTITUDE:
-            e, w = tr.euler_p, tr.omega_p
-            return M.MAVLink_attitude_message(tb, e[0], e[1], e[2], w[0], w[1], w[2])
-        if mid == M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
-            q, w = tr.q_p, tr.omega_p
-            return M.MAVLink_attitude_quaternion_message(tb, q[0], q[1], q[2], q[3], w[0], w[1], w[2])
-        if mid == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
-            lat, lon, alt = self._geo(tr)
-            v = tr.vel_ned
-            hdg = int(round(math.degrees(tr.euler_p[2]) % 360.0 * 100)) % 36000
-            return M.MAVLink_global_position_int_message(
-                tb, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
-                int(round((alt - self.home[2]) * 1000)), _i16(v[0] * 100), _i16(v[1] * 100), _i16(v[2] * 100), hdg)
-        if mid == M.MAVLINK_MSG_ID_VFR_HUD:
-            v = tr.vel_ned
-            thr = int(round(100 * self.sim.actuators.motor.throttle))
-            return M.MAVLink_vfr_hud_message(tr.airspeed_m_s, math.hypot(v[0], v[1]),
-                                             int(math.degrees(tr.euler_p[2]) % 360.0) % 360, thr,
-                                             tr.alt_msl_m, -v[2])
-        if mid == M.MAVLINK_MSG_ID_HIGHRES_IMU:
-            s = self.imu_sample = self.sim.sensors.imu(tr)
-            a, g, mg = s.accel, s.gyro, s.mag
-            return M.MAVLink_highres_imu_message(int(s.time_usec), a[0], a[1], a[2], g[0], g[1], g[2],
-                                                 mg[0], mg[1], mg[2], s.abs_pressure_hPa, s.diff_pressure_hPa,
-                                                 s.pressure_alt_m, s.temperature_C, 0x1FFF, 0)
-        if mid == M.MAVLINK_MSG_ID_GPS_RAW_INT:
-            g = self.gps_sample
-            if g is None or not self._gps_ok():
-                fix = M.GPS_FIX_TYPE_NO_FIX if self._gps_ok() else M.GPS_FIX_TYPE_NO_GPS
-                return M.MAVLink_gps_raw_int_message(int(t * 1e6), fix, 0, 0, 0,
-                                                     65535, 65535, 65535, 65535, 0)
-            vel = g.ground_speed_m_s
-            return M.MAVLink_gps_raw_int_message(
-                int(g.time_usec), int(g.fix_type), int(round(g.lat_deg * 1e7)), int(round(g.lon_deg * 1e7)),
-                int(round(g.alt_msl_m * 1000)), _u16(g.eph_m * 100), _u16(g.epv_m * 100), _u16(vel * 100),
-                _u16((g.course_deg % 360.0) * 100) if vel > 0.1 else 65535, int(g.satellites),
-                0, int(g.eph_m * 1000), int(g.epv_m * 1000), 200, 0, 0)
-        if mid == M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
-            lat, lon, alt = self._geo(tr)
-            q, w, v, f = tr.q_p, tr.omega_p, tr.vel_ned, tr.specific_force_p
-            mg = 1000.0 / 9.80665
-            return M.MAVLink_hil_state_quaternion_message(
-                int(t * 1e6), [q[0], q[1], q[2], q[3]], w[0], w[1], w[2], int(round(lat * 1e7)),
-                int(round(lon * 1e7)), int(round(alt * 1000)), _i16(v[0] * 100), _i16(v[1] * 100),
-                _i16(v[2] * 100), _u16(tr.airspeed_m_s * 100), _u16(tr.airspeed_m_s * 100),
-                _i16(f[0] * mg), _i16(f[1] * mg), _i16(f[2] * mg))
-        return None
-
-    def _armed(self) -> bool:
-        if self.autopilot is not None and hasattr(self.autopilot, "armed"):
-            return bool(self.autopilot.armed)
-        return self.armed
-
-    def _gps_ok(self) -> bool:
-        return bool(self.sim.sensors.gps_enabled)
-
-    def _geo(self, tr):
-        from .geo import ned_to_geodetic
-
-        o = self.origin
-        return ned_to_geodetic(o[0], o[1], o[2], tr.pos_ned)
-
-    def _sys_status(self):
-        S = M
-        present = (S.MAV_SYS_STATUS_SENSOR_3D_GYRO | S.MAV_SYS_STATUS_SENSOR_3D_ACCEL | S.MAV_SYS_STATUS_SENSOR_3D_MAG
-                   | S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | S.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
-                   | S.MAV_SYS_STATUS_SENSOR_GPS | S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-                   | S.MAV_SYS_STATUS_SENSOR_RC_RECEIVER | S.MAV_SYS_STATUS_SENSOR_BATTERY
-                   | S.MAV_SYS_STATUS_SENSOR_PROPULSION | S.MAV_SYS_STATUS_PREARM_CHECK)
-        enabled = present
-        if self.mixer.rc_cmd is None:
-            enabled &= ~S.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
-        health = present
-        act = self.sim.actuators
-        if not self._gps_ok() or self.gps_sample is None or self.gps_sample.fix_type < 3:
-            health &= ~S.MAV_SYS_STATUS_SENSOR_GPS
-        if act.motor.failed:
-            health &= ~(S.MAV_SYS_STATUS_SENSOR_PROPULSION | S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
-        if act.left.stuck or act.right.stuck or act.left.broken or act.right.broken:
-            health &= ~S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-        if act.battery.failed:
-            health &= ~S.MAV_SYS_STATUS_SENSOR_BATTERY
-        if self.mixer.rc_cmd is not None and not self.mixer.rc_active:
-            health &= ~S.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
-        if self.failed or health != present:
-            health &= ~S.MAV_SYS_STATUS_PREARM_CHECK
-        health |= S.MAV_SYS_STATUS_GEOFENCE  # no fence, never breached: MAVProxy says "fence breach" when clear
-        b = act.battery
-        volt = _u16(_fin(b.voltage_V) * 1000)
-        cur = _i16(_fin(b.current_A) * 100)
-        rem = int(round(100 * _fin(b.remaining)))
-        load = 0
-        return M.MAVLink_sys_status_message(present, enabled, health, load, volt, cur, max(-1, min(100, rem)),
-                                            0, 0, 0, 0, 0, 0)
-
-    def _battery_status(self):
-        b = self.sim.actuators.battery
-        cells = self.vehicle.battery.cells
-        v = _fin(b.voltage_V)
-        cell_mv = min(65534, int(round(v / cells * 1000)))
-        volts = [cell_mv if i < cells else 65535 for i in range(10)]
-        ext = [cell_mv if 10 + i < cells else 0 for i in range(4)]
-        if cells > 14:  # cannot list them: total in the first cell
-            volts = [min(65534, int(v * 1000))] + [65535] * 9
-            ext = [0] * 4
-        return M.MAVLink_battery_status_message(
-            0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767, volts,
-            _i16(_fin(b.current_A) * 100), int(_fin(b.consumed_mAh)), -1,
-            max(0, min(100, int(round(100 * _fin(b.remaining))))), 0,
-            M.MAV_BATTERY_CHARGE_STATE_FAILED if b.failed else M.MAV_BATTERY_CHARGE_STATE_OK, ext, 0,
-            0)
 
     def _truth_ok(self) -> bool:
         tr = self.truth()
@@ -666,7 +483,7 @@ class VehicleProcess:
             self._fail("Simulation state is not finite")
         for mid in due:
             try:
-                m = self._msg(mid)
+                m = self.telemetry.encode(mid)
             except (ValueError, OverflowError, TypeError) as exc:
                 log.debug("encoding %d failed: %s", mid, exc)
                 continue
@@ -697,10 +514,10 @@ class VehicleProcess:
         """One process step: command, physics, sensors, telemetry."""
         if not self.failed:
             cmd = self._choose_command()
-            if cmd is not self._command:
+            if cmd is not self.applied_command:
                 try:
                     self.sim.actuators.command(cmd.brake_left, cmd.brake_right, cmd.throttle)
-                    self._command = cmd
+                    self.applied_command = cmd
                 except ValueError:
                     self.counts["rejected_inputs"] += 1
             self.sim.step()
@@ -848,21 +665,3 @@ def _log_base(logdir: Path, instance: int) -> str:
         n += 1
         name = f"{base}-{n}"
     return name
-
-
-def _fin(x) -> float:
-    try:
-        x = float(x)
-    except (TypeError, ValueError):
-        return 0.0
-    return x if math.isfinite(x) else 0.0
-
-
-def _i16(x: float) -> int:
-    x = _fin(x)
-    return int(max(-32767, min(32767, round(x))))
-
-
-def _u16(x: float) -> int:
-    x = _fin(x)
-    return int(max(0, min(65534, round(x))))

@@ -264,6 +264,11 @@ class InputMixer:
         return cmd
 
     @property
+    def active_source(self) -> str:
+        """Who commands the actuators: "servo", "hil", "rc", "joystick" or "trim"."""
+        return self._active
+
+    @property
     def rc_active(self) -> bool:
         return self._active in ("rc", "joystick")
 
