@@ -163,7 +163,7 @@ def run_main(args) -> int:
     rc = proc.run()
     c = proc.counts
     logging.getLogger("ppg_sitl.run").info(
-        "stopped at t=%.1f s after %d steps in %.1f s wall; deadline misses %d (worst %.1f ms); "
+        "stopped at t=%.3f s after %d steps in %.3f s wall; deadline misses %d (worst %.1f ms); "
         "received %d, bad %d, other-system %d, rejected inputs %d",
         proc.t, c["steps"], c.get("wall_s", 0.0), c["deadline_misses"], c["late_max_ms"],
         c["received"], c["bad_packets"], c["other_system"], proc.mixer.rejected)

@@ -145,6 +145,7 @@ class VehicleProcess:
         self.epoch0 = time.time()
         self.running = True
         self.stopped_reason = ""
+        self.failed = False  #: the vehicle stopped (left the model's domain); see stopped_reason
         self.armed = False
 
         # counters
@@ -439,10 +440,6 @@ class VehicleProcess:
             self._truth = self.sim.truth()
         return self._truth
 
-    @property
-    def failed(self) -> bool:
-        return bool(self.stopped_reason)
-
     def _check_status(self) -> None:
         st = self.sim.status
         if st == self._last_status:
@@ -459,6 +456,7 @@ class VehicleProcess:
         if self.stopped_reason:
             return
         self.stopped_reason = reason
+        self.failed = True
         log.error("t=%.2f %s; vehicle stopped", self.t, reason)
         self.event(reason + "; vehicle stopped", M.MAV_SEVERITY_EMERGENCY)
         self._next_fail_text = self.t + 5.0
