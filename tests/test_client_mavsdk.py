@@ -30,8 +30,13 @@ HOME = (46.5, 7.5, 1500.0, 90.0)  #: lat, lon, ground MSL, heading given with --
 START_AGL = 150.0
 MISSION = Path(__file__).resolve().parent.parent / "missions" / "home-box.waypoints"
 REPORT = "MAVSDK-REPORT "
-#: MAVSDK log lines (WARN/ERROR) a step may provoke on purpose: none
-EXPECTED_LOG: dict[str, tuple[str, ...]] = {}
+#: MAVSDK log lines (WARN/ERROR) allowed in a step.  A refused PARAM_SET is answered with
+#: PARAM_ERROR (MAVSDK fails the set at once) and the old value in PARAM_VALUE (for QGC and
+#: MAVProxy); when the next request follows within a millisecond, MAVSDK may take that
+#: PARAM_VALUE as the answer to it, and then warns about the real answer.
+_LATE_VALUE = ("Got unexpected response on work item",)
+EXPECTED_LOG: dict[str, tuple[str, ...]] = {"param_get_after_refused": _LATE_VALUE,
+                                            "param_get_unknown": _LATE_VALUE}
 
 
 # ---------------------------------------------------------------------------- the client (child)
