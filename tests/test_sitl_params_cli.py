@@ -57,3 +57,16 @@ def test_gyro_bias_set_in_flight_shows_in_highres_imu():
         assert v.set_param("SIM_GYR_BIAS_Z", 0.2).param_value > 0.199
         v.collect(0.3)
         assert abs(zgyro_error() - 0.2) < 0.01
+
+
+def test_hil_sensor_and_gps_for_an_external_autopilot():
+    with SitlVehicle("--speedup", "2", "--home", "46.5,7.5,500,0") as v:
+        assert v.wait_heartbeat() is not None
+        assert v.recv("HIL_SENSOR", 1.5) is None  # off by default
+        assert v.set_interval(M.MAVLINK_MSG_ID_HIL_SENSOR, 50).result == M.MAV_RESULT_ACCEPTED
+        assert v.set_interval(M.MAVLINK_MSG_ID_HIL_GPS, 5).result == M.MAV_RESULT_ACCEPTED
+        s = v.recv("HIL_SENSOR", 3)
+        assert s is not None and -11 < s.zacc < -8 and s.fields_updated == 0x1FFF and s.abs_pressure > 900
+        g = v.recv("HIL_GPS", 3, cond=lambda m: m.fix_type >= 3)
+        assert g is not None and abs(g.lat / 1e7 - 46.5) < 0.01 and abs(g.lon / 1e7 - 7.5) < 0.01
+        assert 600_000 < g.alt < 700_000 and g.vel > 300  # ~650 m MSL, gliding at several m/s

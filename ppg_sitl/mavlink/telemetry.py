@@ -38,6 +38,8 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: 0.0,
     M.MAVLINK_MSG_ID_CURRENT_MODE: 0.5,
+    M.MAVLINK_MSG_ID_HIL_SENSOR: 0.0,  #: for an external autopilot (PX4's simulator interface)
+    M.MAVLINK_MSG_ID_HIL_GPS: 0.0,
 }
 
 #: REQUEST_DATA_STREAM stream id -> messages

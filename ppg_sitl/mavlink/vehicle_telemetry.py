@@ -79,6 +79,8 @@ class VehicleTelemetry:
             M.MAVLINK_MSG_ID_HIGHRES_IMU: self.highres_imu,
             M.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_raw_int,
             M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: self.hil_state_quaternion,
+            M.MAVLINK_MSG_ID_HIL_SENSOR: self.hil_sensor,
+            M.MAVLINK_MSG_ID_HIL_GPS: self.hil_gps,
         }
 
     def encode(self, mid: int):
@@ -234,12 +236,30 @@ class VehicleTelemetry:
                                          int(math.degrees(tr.euler_p[2]) % 360.0) % 360, thr,
                                          tr.alt_msl_m, -v[2])
 
-    def highres_imu(self, tr):
+    def _imu_fields(self, tr) -> tuple:
         s = self.p.imu_sample = self.p.sim.sensors.imu(tr)
         a, g, mg = s.accel, s.gyro, s.mag
-        return M.MAVLink_highres_imu_message(int(s.time_usec), a[0], a[1], a[2], g[0], g[1], g[2],
-                                             mg[0], mg[1], mg[2], s.abs_pressure_hPa, s.diff_pressure_hPa,
-                                             s.pressure_alt_m, s.temperature_C, 0x1FFF, 0)
+        return (int(s.time_usec), a[0], a[1], a[2], g[0], g[1], g[2], mg[0], mg[1], mg[2], s.abs_pressure_hPa,
+                s.diff_pressure_hPa, s.pressure_alt_m, s.temperature_C, 0x1FFF, 0)
+
+    def highres_imu(self, tr):
+        return M.MAVLink_highres_imu_message(*self._imu_fields(tr))
+
+    def hil_sensor(self, tr):
+        """The IMU as PX4's simulator interface sends it (off by default; for an external autopilot)."""
+        return M.MAVLink_hil_sensor_message(*self._imu_fields(tr))
+
+    def hil_gps(self, tr):
+        """The latest GPS fix in PX4's simulator form (off by default)."""
+        g = self.p.gps_sample
+        if g is None or not self.gps_ok():
+            return M.MAVLink_hil_gps_message(int(self.p.t * 1e6), M.GPS_FIX_TYPE_NO_GPS, 0, 0, 0, 65535, 65535,
+                                             65535, 0, 0, 0, 65535, 255, 0, 0)
+        v = g.vel_ned
+        return M.MAVLink_hil_gps_message(
+            int(g.time_usec), int(g.fix_type), e7(g.lat_deg), e7(g.lon_deg), int(round(g.alt_msl_m * 1000)),
+            u16(g.eph_m * 100), u16(g.epv_m * 100), u16(g.ground_speed_m_s * 100), i16(v[0] * 100),
+            i16(v[1] * 100), i16(v[2] * 100), u16((g.course_deg % 360.0) * 100), int(g.satellites), 0, 0)
 
     def gps_raw_int(self, tr):
         g = self.p.gps_sample
