@@ -52,6 +52,7 @@ from .mavlink.params import ParamProtocol, ParamStore
 from .mavlink.signing import Signing
 from .mavlink.sitl_params import build_param_defs
 from .mavlink.telemetry import StreamScheduler, statustext_msgs
+from .mavlink.vehicle_commands import VehicleCommands
 from .mavlink.vehicle_telemetry import VehicleTelemetry
 
 M = mavlink
@@ -61,8 +62,6 @@ DEFAULT_HOME = (47.397742, 8.545594, 488.0, 0.0)  #: lat, lon, ground elevation 
 GCS_PORT = 14550
 API_PORT_BASE = 14540
 LATE_S = 0.002
-CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-                | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
 MAX_DATAGRAMS_PER_TICK = 24
 GPS_FEED_HZ = 50.0
 
@@ -188,6 +187,7 @@ class VehicleProcess:
         self.telemetry = VehicleTelemetry(self)
         self.gcs_link = GcsLink(on_change=self._gcs_link_change)
         self._reply_ep: UdpEndpoint | None = None
+        self.after_ack = None  #: what a command handler wants sent after its COMMAND_ACK
         self.missions = MissionStore()
         self.mission_proto = MissionProtocol(self.missions, self.reply, self.sysid)
         self.commands = CommandDispatcher(self.reply)
@@ -221,7 +221,8 @@ class VehicleProcess:
             if not ok:
                 raise ValueError(f"parameter {name} = {value:g}: {why}")
         self.param_proto = ParamProtocol(self.params, self.reply, self._param_note, broadcast=self.send)
-        self._register_commands()
+        self.vehicle_commands = VehicleCommands(self)
+        self.vehicle_commands.register(self.commands)
         if ap is not None:
             if hasattr(ap, "attach"):
                 ap.attach(self)
@@ -285,79 +286,6 @@ class VehicleProcess:
             self.sim.sensors.gps_rate_hz = float(hz)
         self._gps_every = max(1, int(round(1.0 / (max(GPS_FEED_HZ, 2 * hz) * self.dt))))
 
-    # ---------------------------------------------------------------- commands
-    def _register_commands(self) -> None:
-        c = self.commands
-        c.register(M.MAV_CMD_REQUEST_MESSAGE, self._cmd_request_message)
-        c.register(M.MAV_CMD_SET_MESSAGE_INTERVAL, self._cmd_set_interval)
-        c.register(M.MAV_CMD_GET_MESSAGE_INTERVAL, self._cmd_get_interval)
-        c.register(M.MAV_CMD_GET_HOME_POSITION, self._cmd_get_home)
-        c.register(M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, self._cmd_capabilities)
-        c.register(M.MAV_CMD_DO_SET_HOME, self._cmd_set_home)
-        c.register(M.MAV_CMD_DO_SET_MODE, self.modes.cmd_do_set_mode)
-        c.register(M.MAV_CMD_DO_SET_STANDARD_MODE, self.modes.cmd_do_set_standard_mode)
-
-    def _cmd_request_message(self, cmd):
-        mid = cmd.p(1)
-        if not math.isfinite(mid):
-            return M.MAV_RESULT_DENIED
-        mid = int(mid)
-        if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            self._after_ack = self._autopilot_version
-        elif mid == M.MAVLINK_MSG_ID_AVAILABLE_MODES:
-            idx = cmd.p(2)
-            idx = int(idx) if math.isfinite(idx) else -1
-            msgs = self.modes.available_modes(idx)
-            if not msgs:
-                return M.MAV_RESULT_DENIED
-            self._after_ack = lambda: [self.reply(m) for m in msgs]
-        elif self.streams.supported(mid) or mid == M.MAVLINK_MSG_ID_HOME_POSITION:
-            self._after_ack = lambda: self._send_stream(mid)
-        else:
-            return M.MAV_RESULT_UNSUPPORTED
-        return M.MAV_RESULT_ACCEPTED
-
-    def _cmd_set_interval(self, cmd):
-        mid, iv = cmd.p(1), cmd.p(2)
-        if not (math.isfinite(mid) and math.isfinite(iv)):
-            return M.MAV_RESULT_DENIED
-        return M.MAV_RESULT_ACCEPTED if self.streams.set_interval_us(int(mid), iv, self.t) else M.MAV_RESULT_DENIED
-
-    def _cmd_get_interval(self, cmd):
-        mid = int(cmd.p(1)) if math.isfinite(cmd.p(1)) else -1
-        self._after_ack = lambda: self.reply(M.MAVLink_message_interval_message(mid, self.streams.interval_us(mid)))
-        return M.MAV_RESULT_ACCEPTED
-
-    def _cmd_get_home(self, cmd):
-        self._after_ack = lambda: self._send_stream(M.MAVLINK_MSG_ID_HOME_POSITION)
-        return M.MAV_RESULT_ACCEPTED
-
-    def _cmd_capabilities(self, cmd):
-        self._after_ack = self._autopilot_version
-        return M.MAV_RESULT_ACCEPTED
-
-    def _cmd_set_home(self, cmd):
-        if cmd.p(1) == 1:
-            from .geo import ned_to_geodetic
-
-            tr = self.truth()
-            self.home = ned_to_geodetic(self.origin[0], self.origin[1], self.origin[2], tr.pos_ned)
-        else:
-            lat, lon, alt = cmd.p(5), cmd.p(6), cmd.p(7)
-            if not (all(math.isfinite(v) for v in (lat, lon, alt)) and -90 <= lat <= 90
-                    and -180 <= lon <= 180 and (lat, lon) != (0, 0)):
-                return M.MAV_RESULT_DENIED
-            self.home = (float(lat), float(lon), float(alt))
-        self.event(f"Home set to {self.home[0]:.7f}, {self.home[1]:.7f}, {self.home[2]:.1f} m")
-        self._send_stream(M.MAVLINK_MSG_ID_HOME_POSITION)
-        return M.MAV_RESULT_ACCEPTED
-
-    def _autopilot_version(self):
-        uid = 0x5050470000000000 | self.sysid
-        self.reply(M.MAVLink_autopilot_version_message(
-            CAPABILITIES, (0 << 24) | (1 << 16) | (0 << 8) | 255, 0, 0, 0,
-            [0] * 8, [0] * 8, [0] * 8, 0, 0, uid))
-
     # ---------------------------------------------------------------- receive
     _TARGETED = {"target_system"}
 
@@ -393,7 +321,7 @@ class VehicleProcess:
             self.counts["other_system"] += 1
             return
         self._reply_ep = ep
-        self._after_ack = None
+        self.after_ack = None
         try:
             self._dispatch(typ, msg)
         finally:
@@ -407,8 +335,8 @@ class VehicleProcess:
             self.param_proto.handle(msg)
         elif typ in ("COMMAND_LONG", "COMMAND_INT"):
             self.commands.handle(msg)
-            if self._after_ack is not None:
-                self._after_ack()
+            if self.after_ack is not None:
+                self.after_ack()
         elif typ.startswith("MISSION_"):
             self.mission_proto.handle(time.monotonic(), msg)  # protocol timeouts run on the wall clock
         elif typ == "RC_CHANNELS_OVERRIDE":
@@ -462,7 +390,8 @@ class VehicleProcess:
         self._next_fail_text = self.t + 5.0
 
     # ---------------------------------------------------------------- telemetry
-    def _send_stream(self, mid: int) -> None:
+    def send_now(self, mid: int) -> None:
+        """Encode and broadcast one telemetry message now (REQUEST_MESSAGE, events)."""
         m = self.telemetry.encode(mid)
         if m is not None:
             self.send(m)
