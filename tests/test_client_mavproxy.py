@@ -118,13 +118,20 @@ class MavproxyProc:
             return "\n".join(self.lines[since:])
 
     def stop(self):
-        if self.proc.poll() is None:
-            self.proc.terminate()
+        """End of input (how MAVProxy's prompt quits), then SIGTERM, then SIGKILL."""
+        try:
+            self.proc.stdin.close()
+        except OSError:
+            pass
+        for action in (None, self.proc.terminate, self.proc.kill):
+            if self.proc.poll() is not None:
+                return
+            if action is not None:
+                action()
             try:
-                self.proc.wait(5)
+                self.proc.wait(3)
             except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
+                pass
 
 
 class ApiClient:
