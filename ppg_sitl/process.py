@@ -40,6 +40,7 @@ import numpy as np
 from .mavlink.commands import CommandDispatcher
 from .mavlink.dialect import mavlink, new_codec
 from .mavlink.endpoint import TlogWriter, UdpEndpoint
+from .mavlink.fastpack import Frame
 from .mavlink.ftp import ftp_nak
 from .mavlink.gcs_link import GcsLink
 from .mavlink.inputs import (
@@ -239,17 +240,31 @@ class VehicleProcess:
 
     def _emit(self, msg, endpoints) -> None:
         # Sequence numbers count per link: a reply on one link must not show as a lost
-        # packet on the others.  Links whose counters agree share one packed buffer.
-        codec = self.codec
+        # packet on the others.  Unsigned packets are framed once and re-stamped per link
+        # (fastpack); signed ones go through pymavlink's codec, which holds the signing state.
         buf = None
-        for ep in endpoints:
-            if buf is None or codec.seq != ep.tx_seq:
-                codec.seq = ep.tx_seq
+        if self.signing.enabled:
+            codec = self.codec
+            for ep in endpoints:
+                if buf is None or codec.seq != ep.tx_seq:
+                    codec.seq = ep.tx_seq
+                    buf = msg.pack(codec)
+                ep.send(buf)
+                ep.tx_seq = (ep.tx_seq + 1) & 0xFF
+            if buf is None:
                 buf = msg.pack(codec)
-            ep.send(buf)
-            ep.tx_seq = (ep.tx_seq + 1) & 0xFF
-        if buf is None:
-            buf = msg.pack(codec)
+        else:
+            frame = Frame(msg, self.sysid, self.compid)
+            last_seq = -1
+            for ep in endpoints:
+                seq = ep.tx_seq
+                if seq != last_seq:
+                    buf = frame.with_seq(seq)
+                    last_seq = seq
+                ep.send(buf)
+                ep.tx_seq = (seq + 1) & 0xFF
+            if buf is None:
+                buf = frame.with_seq(0)
         self.counts["sent"] += 1
         if self.tlog is not None:
             self.tlog.write(self.timestamp_us(), buf)

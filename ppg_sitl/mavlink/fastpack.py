@@ -1,0 +1,108 @@
+"""MAVLink 2 framing for the telemetry hot path (unsigned packets).
+
+pymavlink's ``msg.pack(mav)`` builds a header object, a bytearray and two
+CRC objects per packet (~25 µs).  At ``--speedup max`` the vehicle sends
+thousands of packets a second, so the unsigned case is framed here from the
+same pieces pymavlink defines for each message class (``unpacker``, the
+field order, ``crc_extra``, the message id) and the same CRC
+(CRC-16/MCRF4XX from ``fastcrc``, which pymavlink itself uses):
+
+    0xFD, len, incompat 0, compat 0, seq, sysid, compid, msgid (3 bytes LE),
+    payload (trailing zero bytes stripped, at least one byte kept),
+    CRC over everything after 0xFD plus crc_extra.
+
+The payload is built once per message; :meth:`Frame.with_seq` re-stamps
+the sequence number and CRC for each link.  Signed packets go through
+pymavlink (the signing state lives in its codec).  ``tests/test_fastpack.py``
+checks every message the vehicle sends against pymavlink byte for byte.
+"""
+
+from __future__ import annotations
+
+import struct
+from operator import attrgetter
+
+try:
+    from fastcrc.crc16 import mcrf4xx as _crc
+except ImportError:  # pragma: no cover - pymavlink depends on fastcrc
+    _crc = None
+
+from pymavlink.generator.mavcrc import x25crc
+
+_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+
+
+def crc16(data: bytes) -> int:
+    if _crc is not None:
+        return _crc(data, 0xFFFF)
+    return x25crc(data).crc
+
+
+class _Layout:
+    """How to turn one message class's instance into its payload bytes."""
+
+    __slots__ = ("unpacker", "crc_extra", "msgid", "values", "has_char")
+
+    def __init__(self, cls):
+        self.unpacker = cls.unpacker
+        self.crc_extra = bytes([cls.crc_extra])
+        self.msgid = cls.id
+        names = list(cls.ordered_fieldnames)
+        lengths = dict(zip(names, cls.array_lengths))  # array_lengths follow the wire order,
+        types = dict(zip(cls.fieldnames, cls.fieldtypes))  # fieldtypes the declared order
+        arrays = [n for n in names if lengths.get(n, 0) and types.get(n) != "char"]
+        self.has_char = any(types.get(n) == "char" for n in names)
+        if not arrays:
+            get = attrgetter(*names)
+            self.values = (lambda m: (get(m),)) if len(names) == 1 else get
+        else:
+            spec = [(n, n in arrays) for n in names]
+
+            def values(m, spec=spec):
+                out = []
+                for n, is_array in spec:
+                    v = getattr(m, n)
+                    if is_array:
+                        out.extend(v)
+                    else:
+                        out.append(v)
+                return out
+
+            self.values = values
+
+
+_layouts: dict[type, _Layout] = {}
+
+
+def _layout(cls) -> _Layout:
+    lay = _layouts.get(cls)
+    if lay is None:
+        lay = _layouts[cls] = _Layout(cls)
+    return lay
+
+
+class Frame:
+    """One message framed for sending; ``with_seq(seq)`` gives the wire bytes."""
+
+    __slots__ = ("_head", "_body", "_crc_extra")
+
+    def __init__(self, msg, sysid: int, compid: int):
+        lay = _layout(type(msg))
+        values = lay.values(msg)
+        if lay.has_char:  # char[] fields are held as str: bytes on the wire, as pymavlink packs them
+            values = [v.encode() if isinstance(v, str) else v for v in values]
+        payload = lay.unpacker.pack(*values)
+        body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 truncation, at least one byte
+        n = len(body)
+        self._body = body
+        mid = lay.msgid
+        self._head = (n, sysid, compid, mid & 0xFFFF, mid >> 16)
+        self._crc_extra = lay.crc_extra
+
+    def with_seq(self, seq: int) -> bytes:
+        n, sysid, compid, mid_lo, mid_hi = self._head
+        head = _HEADER.pack(0xFD, n, 0, 0, seq & 0xFF, sysid, compid, mid_lo, mid_hi)
+        body = self._body
+        crc = crc16(head[1:] + body + self._crc_extra)
+        return head + body + _CRC.pack(crc)
