@@ -35,8 +35,6 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from .mavlink.commands import CommandDispatcher
 from .mavlink.dialect import mavlink, new_codec
 from .mavlink.endpoint import TlogWriter, UdpEndpoint
@@ -412,10 +410,11 @@ class VehicleProcess:
             self.send(m)
 
     def _truth_ok(self) -> bool:
+        """Every reported quantity is finite (one sum: a NaN or an infinity anywhere spoils it)."""
         tr = self.truth()
-        return bool(np.all(np.isfinite(tr.pos_ned)) and np.all(np.isfinite(tr.vel_ned))
-                    and np.all(np.isfinite(tr.q_p)) and np.all(np.isfinite(tr.omega_p))
-                    and math.isfinite(tr.airspeed_m_s) and math.isfinite(tr.alt_msl_m))
+        total = (float(tr.pos_ned.sum()) + float(tr.vel_ned.sum()) + float(tr.q_p.sum())
+                 + float(tr.omega_p.sum()) + tr.airspeed_m_s + tr.alt_msl_m)
+        return math.isfinite(total)
 
     def _telemetry(self) -> None:
         due = self.streams.due(self.t)

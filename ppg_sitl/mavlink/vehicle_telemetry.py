@@ -41,11 +41,19 @@ def fin(x) -> float:
 
 
 def i16(x: float) -> int:
-    return int(max(-32767, min(32767, round(fin(x)))))
+    """A scaled value as int16, clipped (NaN -> 0; infinities clip)."""
+    x = float(x)
+    if x != x:
+        return 0
+    return -32767 if x < -32767.0 else 32767 if x > 32767.0 else int(round(x))
 
 
 def u16(x: float) -> int:
-    return int(max(0, min(65534, round(fin(x)))))
+    """A scaled value as uint16 below the 65535 'unknown' marker, clipped (NaN -> 0)."""
+    x = float(x)
+    if x != x:
+        return 0
+    return 0 if x < 0.0 else 65534 if x > 65534.0 else int(round(x))
 
 
 def e7(deg: float) -> int:
@@ -213,27 +221,29 @@ class VehicleTelemetry:
         return nav() if callable(nav) else None
 
     # --- flight state -------------------------------------------------------------
+    # numpy arrays become lists of Python floats first: scalar arithmetic on them is several
+    # times cheaper than on numpy scalars, and this is the hot path at --speedup max
     def attitude(self, tr):
-        e, w = tr.euler_p, tr.omega_p
+        e, w = tr.euler_p.tolist(), tr.omega_p.tolist()
         return M.MAVLink_attitude_message(self._tb, e[0], e[1], e[2], w[0], w[1], w[2])
 
     def attitude_quaternion(self, tr):
-        q, w = tr.q_p, tr.omega_p
+        q, w = tr.q_p.tolist(), tr.omega_p.tolist()
         return M.MAVLink_attitude_quaternion_message(self._tb, q[0], q[1], q[2], q[3], w[0], w[1], w[2])
 
     def global_position_int(self, tr):
         lat, lon, alt = self.geodetic(tr)
-        v = tr.vel_ned
-        hdg = int(round(math.degrees(tr.euler_p[2]) % 360.0 * 100)) % 36000
+        v = tr.vel_ned.tolist()
+        hdg = int(round(math.degrees(float(tr.euler_p[2])) % 360.0 * 100)) % 36000
         return M.MAVLink_global_position_int_message(
             self._tb, e7(lat), e7(lon), int(round(alt * 1000)), int(round((alt - self.p.home[2]) * 1000)),
             i16(v[0] * 100), i16(v[1] * 100), i16(v[2] * 100), hdg)
 
     def vfr_hud(self, tr):
-        v = tr.vel_ned
+        v = tr.vel_ned.tolist()
         thr = int(round(100 * self.p.sim.actuators.motor.throttle))
         return M.MAVLink_vfr_hud_message(tr.airspeed_m_s, math.hypot(v[0], v[1]),
-                                         int(math.degrees(tr.euler_p[2]) % 360.0) % 360, thr,
+                                         int(math.degrees(float(tr.euler_p[2])) % 360.0) % 360, thr,
                                          tr.alt_msl_m, -v[2])
 
     def _imu_fields(self, tr) -> tuple:
@@ -276,9 +286,9 @@ class VehicleTelemetry:
 
     def hil_state_quaternion(self, tr):
         lat, lon, alt = self.geodetic(tr)
-        q, w, v, f = tr.q_p, tr.omega_p, tr.vel_ned, tr.specific_force_p
+        q, w, v, f = tr.q_p.tolist(), tr.omega_p.tolist(), tr.vel_ned.tolist(), tr.specific_force_p.tolist()
         return M.MAVLink_hil_state_quaternion_message(
-            int(self.p.t * 1e6), [q[0], q[1], q[2], q[3]], w[0], w[1], w[2], e7(lat), e7(lon),
+            int(self.p.t * 1e6), q, w[0], w[1], w[2], e7(lat), e7(lon),
             int(round(alt * 1000)), i16(v[0] * 100), i16(v[1] * 100), i16(v[2] * 100),
             u16(tr.airspeed_m_s * 100), u16(tr.airspeed_m_s * 100),
             i16(f[0] * MG_PER_M_S2), i16(f[1] * MG_PER_M_S2), i16(f[2] * MG_PER_M_S2))
