@@ -575,12 +575,22 @@ class VehicleProcess:
         return 0
 
     def _report_misses(self) -> None:
+        """Every 10 s of real time: late steps go to the log; more than 1 % late also to the GCS."""
+        if self.t - self._last_miss_report < 10.0:
+            return
         n = self.counts["deadline_misses"]
-        if n > self._misses_reported and self.t - self._last_miss_report >= 10.0:
-            self.event(f"Real-time: {n - self._misses_reported} steps >2 ms late "
-                       f"(worst {self.counts['late_max_ms']:.1f} ms)", M.MAV_SEVERITY_WARNING)
-            self._misses_reported = n
-            self._last_miss_report = self.t
+        new = n - self._misses_reported
+        window = max(1, int(round((self.t - self._last_miss_report) / self.dt)))
+        self._misses_reported = n
+        self._last_miss_report = self.t
+        if new == 0:
+            return
+        text = (f"Real-time: {new} of {window} steps >2 ms late "
+                f"(worst so far {self.counts['late_max_ms']:.1f} ms)")
+        if new > 0.01 * window:
+            self.event(text + ": the machine cannot keep up", M.MAV_SEVERITY_WARNING)
+        else:
+            log.info("t=%.1f %s", self.t, text)
 
     def close(self) -> None:
         if self.tlog is not None:

@@ -100,6 +100,14 @@ class SitlVehicle:
                 out.append(m)
         return out
 
+    def drain(self) -> int:
+        """Discard what has queued on the client socket (telemetry backs up while a test is busy
+        elsewhere, and a full socket buffer drops the replies a test waits for); returns the count."""
+        n = 0
+        while self.conn.recv_match(blocking=False) is not None:
+            n += 1
+        return n
+
     def wait_heartbeat(self, timeout: float = 15.0):
         return self.recv("HEARTBEAT", timeout)
 

@@ -90,7 +90,8 @@ class VehicleCommands:
         return M.MAV_RESULT_ACCEPTED
 
     def _autopilot_version(self):
-        uid = 0x5050470000000000 | self.p.sysid
+        uid = 0x5050470000000000 | self.p.sysid  # "PPG" + system id
+        uid2 = list(f"ppg-sitl-sys{self.p.sysid:03d}".encode()[:18].ljust(18, b"\0"))
         self.p.reply(M.MAVLink_autopilot_version_message(
             CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0,
-            [0] * 8, [0] * 8, [0] * 8, 0, 0, uid))
+            [0] * 8, [0] * 8, [0] * 8, 0, 0, uid, uid2))
