@@ -62,7 +62,7 @@ GCS_PORT = 14550
 API_PORT_BASE = 14540
 LATE_S = 0.002
 MAX_DATAGRAMS_PER_TICK = 24
-GPS_FEED_HZ = 50.0
+GPS_FEED_MIN_HZ = 20.0  #: the GPS model is fed truth at least this often (it interpolates between)
 
 
 @dataclass
@@ -195,8 +195,9 @@ class VehicleProcess:
 
         # sensors
         # the GPS model buffers truth for its latency and decides when a fix is due;
-        # it is fed at GPS_FEED_HZ (truth is costly) and returns a fix when one is due
-        self._gps_every = max(1, int(round(1.0 / (GPS_FEED_HZ * self.dt))))
+        # it is fed on a grid that contains every fix time (truth is costly) and returns a fix
+        # when one is due
+        self._gps_every = gps_feed_steps(float(getattr(sim.sensors, "gps_rate_hz", 5.0)), self.dt)
         self.imu_sample = None
         self.gps_sample = None
         self._truth = None
@@ -297,7 +298,7 @@ class VehicleProcess:
     def set_gps_rate(self, hz: float) -> None:
         if hasattr(self.sim.sensors, "gps_rate_hz"):
             self.sim.sensors.gps_rate_hz = float(hz)
-        self._gps_every = max(1, int(round(1.0 / (max(GPS_FEED_HZ, 2 * hz) * self.dt))))
+        self._gps_every = gps_feed_steps(hz, self.dt)
 
     # ---------------------------------------------------------------- receive
     _TARGETED = {"target_system"}
@@ -606,6 +607,16 @@ TRUTH_COLUMNS = ["t", "pos_ned_0", "pos_ned_1", "pos_ned_2", "vel_ned_0", "vel_n
                  "q_p_0", "q_p_1", "q_p_2", "q_p_3", "euler_p_0", "euler_p_1", "euler_p_2",
                  "omega_p_0", "omega_p_1", "omega_p_2", "airspeed_m_s", "alpha_c", "beta_c",
                  "theta_pc", "psi_pc", "alt_msl_m", "delta_left", "delta_right", "thrust_N"]
+
+
+def gps_feed_steps(gps_rate_hz: float, dt: float) -> int:
+    """Physics steps between GPS feeds: the largest divisor of the steps between fixes that keeps
+    the feed at GPS_FEED_MIN_HZ or more, so that each fix falls on a feed (no timing jitter) and
+    the latency buffer is dense enough for its linear interpolation (at 20 Hz and 1 m/s^2 of
+    acceleration the interpolated position is off by 0.3 mm, the velocity by 1 cm/s)."""
+    per_fix = max(1, int(round(1.0 / (gps_rate_hz * dt))))
+    most = max(1, int(1.0 / (GPS_FEED_MIN_HZ * dt) + 1e-9))
+    return max(d for d in range(1, min(per_fix, most) + 1) if per_fix % d == 0)
 
 
 def _log_base(logdir: Path, instance: int) -> str:
