@@ -197,6 +197,10 @@ def rig(tmp_path_factory):
         [sys.executable, "-m", "ppg_sitl.cli", "run", "--no-autopilot", "--gcs-port", str(gcs_port),
          "--api-port", str(api_port), "--log-dir", str(work), "--speedup", "1", "--seed", "1"],
         stdout=vlog, stderr=subprocess.STDOUT, cwd=work)
+    # MAVProxy says "link 1 down" when its link has been silent for 5 s, also before the first
+    # packet: start it once the vehicle is up (a cold numba cache or a loaded machine can make
+    # the vehicle's start take longer than that)
+    assert api.wait("HEARTBEAT", 120) is not None, (work / "vehicle.log").read_text()[-2000:]
     mp = MavproxyProc(f"udpin:127.0.0.1:{gcs_port}", work)
     try:
         yield mp, api, work
