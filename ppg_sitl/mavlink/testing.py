@@ -108,7 +108,7 @@ class SitlVehicle:
             n += 1
         return n
 
-    def wait_heartbeat(self, timeout: float = 15.0):
+    def wait_heartbeat(self, timeout: float = 60.0):  # a cold numba cache: ~25 s to the first packet
         return self.recv("HEARTBEAT", timeout)
 
     @property
