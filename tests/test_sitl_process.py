@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 import random
+import re
 import socket
 import time
 
@@ -298,8 +299,9 @@ def test_tlog_read_back_by_pymavlink(tmp_path):
     assert abs(last_ts - time.time()) < 3600
 
 
-def test_bad_traffic_survived_on_schedule():
-    with SitlVehicle("--speedup", "1", sim="fake") as v:
+@pytest.mark.parametrize("sim", ["fake", "model"])
+def test_bad_traffic_survived_on_schedule(sim):
+    with SitlVehicle("--speedup", "1", "--start-agl", "1000", sim=sim) as v:
         assert v.wait_heartbeat()
         rnd = random.Random(1)
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -337,3 +339,9 @@ def test_bad_traffic_survived_on_schedule():
         assert v.alive()
         assert v.get_param("SIM_WIND_SPD") == 0.0
         sock.close()
+        out = v.stop()
+    m = re.search(r"after (\d+) steps .* deadline misses (\d+) .*received (\d+), bad (\d+), other-system (\d+)", out)
+    assert m, out[-1500:]
+    steps, misses, received, bad, other = (int(g) for g in m.groups())
+    assert bad > 1000 and other > 1000, m.group(0)  # the garbage was read and counted, not ignored
+    assert misses <= 0.01 * steps, m.group(0)  # and the clock kept its schedule

@@ -34,6 +34,7 @@ _IGNORED_ERRNOS = {
 }
 
 MSG_ID_SETUP_SIGNING = 256
+_MAGIC = (0xFD, 0xFE)  #: MAVLink 2, MAVLink 1 start bytes
 
 
 def parse_hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
@@ -110,6 +111,12 @@ class UdpEndpoint:
             self.recv_datagrams += 1
             self.recv_bytes += len(data)
             self.peer = addr
+            if not data or data[0] not in _MAGIC:
+                # UDP senders put whole packets in a datagram: one that does not start with a
+                # MAVLink magic byte is garbage, and pymavlink's byte-by-byte resync on it costs
+                # ~40 us per 300 bytes (a flood of it would eat the physics budget)
+                self.bad_packets += 1
+                continue
             parser.buf = bytearray()
             parser.buf_index = 0
             parser.expected_length = mavlink.HEADER_LEN_V1 + 2
