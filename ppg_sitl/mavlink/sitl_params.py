@@ -70,16 +70,21 @@ def build_param_defs(p) -> list[ParamDef]:
     add("SIM_GUST_START", -1, -1, 1e7, "set >= 0: schedule a gust at this sim time (past = now)", gust, "s")
 
     # -- sensors ----------------------------------------------------------------
-    add("SIM_ACC_RND", s.accel_noise_m_s2, 0, 20, "accelerometer white noise",
-        lambda x: _set_if_present(sens, "accel_noise_m_s2", x), "m/s/s")
-    add("SIM_GYR_RND", s.gyro_noise_rad_s, 0, 2, "gyro white noise",
-        lambda x: _set_if_present(sens, "gyro_noise_rad_s", x), "rad/s")
-    add("SIM_MAG_RND", s.mag_noise_gauss, 0, 2, "magnetometer white noise",
-        lambda x: _set_if_present(sens, "mag_noise_gauss", x), "gauss")
-    add("SIM_BARO_RND", s.baro_noise_pa, 0, 1000, "barometer white noise",
-        lambda x: _set_if_present(sens, "baro_noise_pa", x), "Pa")
-    add("SIM_ARSPD_RND", s.diff_pressure_noise_pa, 0, 100, "differential pressure white noise",
-        lambda x: _set_if_present(sens, "diff_pressure_noise_pa", x), "Pa")
+    # name, SensorSuite attribute (= vehicle.sensors field), max, unit, meaning; set as is
+    sensor_settings = (
+        ("SIM_ACC_RND", "accel_noise_m_s2", 20, "m/s/s", "accelerometer white noise"),
+        ("SIM_GYR_RND", "gyro_noise_rad_s", 2, "rad/s", "gyro white noise"),
+        ("SIM_MAG_RND", "mag_noise_gauss", 2, "gauss", "magnetometer white noise"),
+        ("SIM_BARO_RND", "baro_noise_pa", 1000, "Pa", "barometer white noise"),
+        ("SIM_ARSPD_RND", "diff_pressure_noise_pa", 100, "Pa", "differential pressure white noise"),
+        ("SIM_GPS_HACC", "gps_eph_m", 100, "m", "horizontal 1-sigma position error"),
+        ("SIM_GPS_VACC", "gps_epv_m", 100, "m", "vertical 1-sigma position error"),
+        ("SIM_GPS_VEL_RND", "gps_vel_noise_m_s", 10, "m/s", "GPS velocity noise"),
+        ("SIM_TEMP_RND", "temperature_noise_K", 10, "K", "temperature noise"),
+    )
+    for name, attr, hi, unit, doc in sensor_settings:
+        add(name, getattr(s, attr), 0, hi, doc, lambda x, a=attr: _set_if_present(sens, a, x), unit)
+
     def set_bias(attr, k, x):
         b = getattr(sens, attr, None)
         if b is None:
@@ -98,17 +103,9 @@ def build_param_defs(p) -> list[ParamDef]:
         lambda x: _set_if_present(sens, "gps_fix_type", int(x)), integer=True)
     add("SIM_GPS_NUMSATS", s.gps_satellites, 0, 64, "satellites visible",
         lambda x: _set_if_present(sens, "gps_satellites", int(x)), integer=True)
-    add("SIM_GPS_HACC", s.gps_eph_m, 0, 100, "horizontal 1-sigma position error",
-        lambda x: _set_if_present(sens, "gps_eph_m", x), "m")
-    add("SIM_GPS_VACC", s.gps_epv_m, 0, 100, "vertical 1-sigma position error",
-        lambda x: _set_if_present(sens, "gps_epv_m", x), "m")
-    add("SIM_GPS_VEL_RND", s.gps_vel_noise_m_s, 0, 10, "GPS velocity noise",
-        lambda x: _set_if_present(sens, "gps_vel_noise_m_s", x), "m/s")
     add("SIM_GPS_LAG_MS", s.gps_latency_s * 1000, 0, 2000, "GPS latency",
         lambda x: _set_if_present(sens, "gps_latency_s", x / 1000.0), "ms")
     add("SIM_GPS_RATE", s.gps_rate_hz, 1, 20, "GPS sample rate", lambda x: p.set_gps_rate(x), "Hz")
-    add("SIM_TEMP_RND", s.temperature_noise_K, 0, 10, "temperature noise",
-        lambda x: _set_if_present(sens, "temperature_noise_K", x), "K")
 
     # -- failures ----------------------------------------------------------------
     flag("SIM_ENGINE_FAIL", "1: the motor gives no thrust", lambda b: setattr(act.motor, "failed", b))
