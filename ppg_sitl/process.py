@@ -141,7 +141,6 @@ class VehicleProcess:
         self.origin = tuple(sim.home) if hasattr(sim, "home") else tuple(cfg.home)
         self.codec = new_codec(self.sysid, self.compid)
         self.epoch0 = time.time()
-        self.running = True
         self.stopped_reason = ""
         self.failed = False  #: the vehicle stopped (left the model's domain); see stopped_reason
         self.armed = False
@@ -203,6 +202,7 @@ class VehicleProcess:
         self._truth = None
         self._last_status = sim.status
         self.applied_command = ActuatorCommand()  #: what the actuators were last told
+        self._ap_cmd: ActuatorCommand | None = None  #: the autopilot's latest command
         self._next_fail_text = 0.0
         self._last_miss_report = 0.0
         self._misses_reported = 0
@@ -239,31 +239,28 @@ class VehicleProcess:
 
     def _emit(self, msg, endpoints) -> None:
         # Sequence numbers count per link: a reply on one link must not show as a lost
-        # packet on the others.  Unsigned packets are framed once and re-stamped per link
-        # (fastpack); signed ones go through pymavlink's codec, which holds the signing state.
-        buf = None
+        # packet on the others; links whose counters agree share one packed buffer.  Unsigned
+        # packets are framed once and re-stamped per link (fastpack); signed ones go through
+        # pymavlink's codec, which holds the signing state.
         if self.signing.enabled:
             codec = self.codec
-            for ep in endpoints:
-                if buf is None or codec.seq != ep.tx_seq:
-                    codec.seq = ep.tx_seq
-                    buf = msg.pack(codec)
-                ep.send(buf)
-                ep.tx_seq = (ep.tx_seq + 1) & 0xFF
-            if buf is None:
-                buf = msg.pack(codec)
+
+            def pack(seq):
+                codec.seq = seq
+                return msg.pack(codec)
         else:
-            frame = Frame(msg, self.sysid, self.compid)
-            last_seq = -1
-            for ep in endpoints:
-                seq = ep.tx_seq
-                if seq != last_seq:
-                    buf = frame.with_seq(seq)
-                    last_seq = seq
-                ep.send(buf)
-                ep.tx_seq = (seq + 1) & 0xFF
-            if buf is None:
-                buf = frame.with_seq(0)
+            pack = Frame(msg, self.sysid, self.compid).with_seq
+        buf = None
+        last_seq = -1
+        for ep in endpoints:
+            seq = ep.tx_seq
+            if seq != last_seq:
+                buf = pack(seq)
+                last_seq = seq
+            ep.send(buf)
+            ep.tx_seq = (seq + 1) & 0xFF
+        if buf is None:
+            buf = pack(0)
         self.counts["sent"] += 1
         if self.tlog is not None:
             self.tlog.write(self.timestamp_us(), buf)
@@ -301,8 +298,6 @@ class VehicleProcess:
         self._gps_every = gps_feed_steps(hz, self.dt)
 
     # ---------------------------------------------------------------- receive
-    _TARGETED = {"target_system"}
-
     def poll_inputs(self) -> None:
         self.mixer.wall = time.monotonic()
         budget = MAX_DATAGRAMS_PER_TICK
@@ -395,7 +390,7 @@ class VehicleProcess:
             self._fail(f"Simulation failed: {self.sim.status_text or 'left the model domain'}")
 
     def _fail(self, reason: str) -> None:
-        if self.stopped_reason:
+        if self.failed:
             return
         self.stopped_reason = reason
         self.failed = True
@@ -448,7 +443,7 @@ class VehicleProcess:
             if cmd is not None:
                 self._ap_cmd = cmd
                 return cmd
-        if ap is not None and getattr(self, "_ap_cmd", None) is not None:
+        if self._ap_cmd is not None:
             return self._ap_cmd
         return self.mixer.command(t)
 
@@ -483,7 +478,7 @@ class VehicleProcess:
         if self.t + 1e-9 >= self.streams._earliest:
             self._telemetry()
         if self.k & 3 == 0:
-            self.mission_proto.poll(self.mixer.wall if self.mixer.wall is not None else time.monotonic())
+            self.mission_proto.poll(time.monotonic())  # protocol timeouts run on the wall clock
             if self.param_proto.pending:
                 self.param_proto.pump(20)
             if self.k & 63 == 0:
@@ -493,11 +488,9 @@ class VehicleProcess:
     def _write_truth(self) -> None:
         tr = self.truth()
         row = [f"{tr.t:.4f}"]
-        for name in TRUTH_COLUMNS[1:]:
-            v = getattr(tr, name.rsplit("_", 1)[0], None) if name[-2:] in ("_0", "_1", "_2", "_3") else getattr(tr, name)
-            if name[-2:] in ("_0", "_1", "_2", "_3"):
-                v = v[int(name[-1])]
-            row.append(f"{float(v):.6g}")
+        for attr, i in _TRUTH_FIELDS:
+            v = getattr(tr, attr)
+            row.append(f"{float(v if i is None else v[i]):.6g}")
         self._truth_csv.writerow(row)
 
     def run(self) -> int:
@@ -536,7 +529,6 @@ class VehicleProcess:
         gc.collect()
         gc.freeze()  # nothing allocated so far is ever collected: shorter GC pauses
         wall0 = perf()
-        late_hist = [0, 0]  # on time, late
         try:
             while not stop["flag"]:
                 if end_k is not None and self.k >= end_k:
@@ -551,15 +543,12 @@ class VehicleProcess:
                             now = perf()
                     late = now - deadline
                     if late > LATE_S:
-                        late_hist[1] += 1
                         self.counts["deadline_misses"] += 1
                         self.counts["late_max_ms"] = max(self.counts["late_max_ms"], late * 1000)
                         if late > 1.0:
                             self.counts["slips"] += 1
                             wall0 = now - self.k * period
                             self.event(f"Real-time clock slipped {late:.1f} s: re-anchored", M.MAV_SEVERITY_WARNING)
-                    else:
-                        late_hist[0] += 1
                 if self.k % io_every == 0:
                     self.poll_inputs()
                 self.step()
@@ -607,6 +596,11 @@ TRUTH_COLUMNS = ["t", "pos_ned_0", "pos_ned_1", "pos_ned_2", "vel_ned_0", "vel_n
                  "q_p_0", "q_p_1", "q_p_2", "q_p_3", "euler_p_0", "euler_p_1", "euler_p_2",
                  "omega_p_0", "omega_p_1", "omega_p_2", "airspeed_m_s", "alpha_c", "beta_c",
                  "theta_pc", "psi_pc", "alt_msl_m", "delta_left", "delta_right", "thrust_N"]
+
+
+#: (Truth attribute, index or None) of each TRUTH_COLUMNS entry after "t": "q_p_2" is q_p[2]
+_TRUTH_FIELDS = [(c[:-2], int(c[-1])) if c[-2:] in ("_0", "_1", "_2", "_3") else (c, None)
+                 for c in TRUTH_COLUMNS[1:]]
 
 
 def gps_feed_steps(gps_rate_hz: float, dt: float) -> int:

@@ -36,6 +36,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from .commands import all_finite
 from .dialect import mavlink
 
 M = mavlink
@@ -72,7 +73,7 @@ MANUAL = FlightMode("MANUAL", PX4_MAIN_MANUAL)
 
 def decode_do_set_mode(p1: float, p2: float, p3: float) -> int | None:
     """The custom_mode a DO_SET_MODE asks for, or None when it names none."""
-    if not all(isinstance(v, float | int) and math.isfinite(v) for v in (p1, p2, p3)):
+    if not all_finite(p1, p2, p3):
         return None
     if not int(p1) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or p2 < 0 or p2 >= 2 ** 32:
         return None

@@ -54,12 +54,10 @@ class Signing:
     """The key and policy shared by the sending codec and every receiving parser."""
 
     def __init__(self, key: bytes | None = None, allow_unsigned: bool = False, link_id: int = 0):
-        if key is not None and len(key) != 32:
-            raise ValueError("a MAVLink signing key is 32 bytes")
-        self.key = key
         self.allow_unsigned = bool(allow_unsigned)
         self.link_id = int(link_id) & 0xFF
         self.codecs: list = []
+        self.set_key(key)
 
     @property
     def enabled(self) -> bool:
@@ -98,8 +96,6 @@ class Signing:
         if not any(key) and ts == 0:
             self.set_key(None)
             return "Signing disabled by SETUP_SIGNING"
-        if len(key) != 32:
-            raise ValueError("SETUP_SIGNING key is not 32 bytes")
         self.set_key(key, ts)
         return "Signing key set by SETUP_SIGNING"
 
