@@ -153,6 +153,58 @@ def m_mt(A, B):
 
 
 @njit(cache=True)
+def mt_m(A, B):
+    """A^T B for row-major 9-tuples."""
+    return (A[0] * B[0] + A[3] * B[3] + A[6] * B[6],
+            A[0] * B[1] + A[3] * B[4] + A[6] * B[7],
+            A[0] * B[2] + A[3] * B[5] + A[6] * B[8],
+            A[1] * B[0] + A[4] * B[3] + A[7] * B[6],
+            A[1] * B[1] + A[4] * B[4] + A[7] * B[7],
+            A[1] * B[2] + A[4] * B[5] + A[7] * B[8],
+            A[2] * B[0] + A[5] * B[3] + A[8] * B[6],
+            A[2] * B[1] + A[5] * B[4] + A[8] * B[7],
+            A[2] * B[2] + A[5] * B[5] + A[8] * B[8])
+
+
+@njit(cache=True)
+def quat_from_C_bn_t(C):
+    """Unit quaternion [w, x, y, z] (w >= 0) of body -> NED for C = C_bn (NED -> body), a 9-tuple.
+
+    m[i, j] below is C_nb = C^T: m[i, j] = C[3 j + i]."""
+    m00, m01, m02 = C[0], C[3], C[6]
+    m10, m11, m12 = C[1], C[4], C[7]
+    m20, m21, m22 = C[2], C[5], C[8]
+    tr = m00 + m11 + m22
+    if tr > 0:
+        s = math.sqrt(tr + 1.0) * 2
+        w, x, y, z = 0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s
+    elif m00 > m11 and m00 > m22:
+        s = math.sqrt(1.0 + m00 - m11 - m22) * 2
+        w, x, y, z = (m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s
+    elif m11 > m22:
+        s = math.sqrt(1.0 + m11 - m00 - m22) * 2
+        w, x, y, z = (m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s
+    else:
+        s = math.sqrt(1.0 + m22 - m00 - m11) * 2
+        w, x, y, z = (m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if w < 0:
+        n = -n
+    return w / n, x / n, y / n, z / n
+
+
+@njit(cache=True)
+def euler_from_C_bn_t(C):
+    """3-2-1 Euler angles (phi, theta, psi) of a NED -> body row-major 9-tuple."""
+    s = -C[2]
+    if s > 1.0:
+        s = 1.0
+    elif s < -1.0:
+        s = -1.0
+    return math.atan2(C[5], C[8]), math.asin(s), math.atan2(C[1], C[0])
+
+
+@njit(cache=True)
 def skew_t(v):
     """The cross-product matrix v^x as a 9-tuple."""
     return (0.0, -v[2], v[1],
@@ -194,15 +246,11 @@ def C_bn(phi: float, theta: float, psi: float) -> np.ndarray:
 @njit(cache=True)
 def euler_from_C_bn(C: np.ndarray) -> np.ndarray:
     """3-2-1 Euler angles [phi, theta, psi] of a NED -> body matrix."""
-    s = -C[0, 2]
-    if s > 1.0:
-        s = 1.0
-    elif s < -1.0:
-        s = -1.0
+    e = euler_from_C_bn_t((C[0, 0], C[0, 1], C[0, 2], C[1, 0], C[1, 1], C[1, 2], C[2, 0], C[2, 1], C[2, 2]))
     out = np.empty(3)
-    out[0] = math.atan2(C[1, 2], C[2, 2])
-    out[1] = math.asin(s)
-    out[2] = math.atan2(C[0, 1], C[0, 0])
+    out[0] = e[0]
+    out[1] = e[1]
+    out[2] = e[2]
     return out
 
 
@@ -236,22 +284,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def quat_from_C_nb(C_nb: np.ndarray) -> np.ndarray:
     """Unit quaternion [w, x, y, z] of the rotation body -> NED (C_nb = C_bn^T), w >= 0."""
     m = np.asarray(C_nb, dtype=float)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0:
-        s = math.sqrt(tr + 1.0) * 2
-        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
-        q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
-        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
-    else:
-        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
-        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
-    q = np.array(q)
-    q /= np.linalg.norm(q)
-    return q if q[0] >= 0 else -q
+    return np.array(quat_from_C_bn_t(tuple(m.T.ravel())))
 
 
 def C_nb_from_quat(q: np.ndarray) -> np.ndarray:

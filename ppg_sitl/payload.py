@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 from .dynamics import IN, IPHI, IPSI, IPSPC, IQPC, IRPC, ITHE, ITHPC, derivatives
-from .frames import C_bn, C_bn_t, T_pc, T_pc_t, cross, mt_v, v3, v_add, v_cross
+from .frames import C_bn, C_bn_t, T_pc, T_pc_t, cross, mt_m, mt_v, v3, v_add, v_cross
 
 
 @njit(cache=True)
@@ -53,20 +53,6 @@ def payload_kinematics(X, l_c, l_p):
 
 
 @njit(cache=True)
-def _mt_m(A, B):
-    """A^T B for row-major 9-tuples."""
-    return (A[0] * B[0] + A[3] * B[3] + A[6] * B[6],
-            A[0] * B[1] + A[3] * B[4] + A[6] * B[7],
-            A[0] * B[2] + A[3] * B[5] + A[6] * B[8],
-            A[1] * B[0] + A[4] * B[3] + A[7] * B[6],
-            A[1] * B[1] + A[4] * B[4] + A[7] * B[7],
-            A[1] * B[2] + A[4] * B[5] + A[7] * B[8],
-            A[2] * B[0] + A[5] * B[3] + A[8] * B[6],
-            A[2] * B[1] + A[5] * B[4] + A[8] * B[7],
-            A[2] * B[2] + A[5] * B[5] + A[8] * B[8])
-
-
-@njit(cache=True)
 def _joint_offset_t(X, l_c, l_p):
     """Payload CG relative to the canopy CG in Sigma_c (eq. 1) and its rate there, as 3-tuples."""
     th = X[ITHPC]
@@ -90,7 +76,7 @@ def payload_kinematics_t(X, l_c, l_p):
     V_pc = v_add(v_add(v3(X, 0), v_cross(w_c, r)), r_dot)
     C_cn = C_bn_t(X[IPHI], X[ITHE], X[IPSI])
     T = T_pc_t(X[ITHPC], X[IPSPC])
-    C_pn = _mt_m(T, C_cn)
+    C_pn = mt_m(T, C_cn)
     w_p = mt_v(T, (w_c[0], w_c[1], w_c[2] + X[IRPC]))
     w_p = (w_p[0], w_p[1] + X[IQPC], w_p[2])
     return mt_v(C_cn, r), mt_v(C_cn, V_pc), C_pn, w_p, C_cn
@@ -104,14 +90,34 @@ def payload_down(X, l_c, l_p):
     return X[IN + 2] + (C[2] * r[0] + C[5] * r[1] + C[8] * r[2])
 
 
+ACC_STEP = 1e-4  #: state step along X_dot of the payload-acceleration central difference
+
+
+@njit(cache=True)
+def payload_acceleration_t(X, u, env, P, extra, l_c, l_p):
+    """Payload CG inertial acceleration, NED, a 3-tuple: the rate of v_p along X_dot
+    (central difference, state step ACC_STEP)."""
+    Xd = derivatives(X, u, env, P, extra)
+    h = ACC_STEP
+    Xs = np.empty(X.shape[0])
+    for i in range(X.shape[0]):
+        Xs[i] = X[i] + h * Xd[i]
+    vp1 = payload_kinematics_t(Xs, l_c, l_p)[1]
+    for i in range(X.shape[0]):
+        Xs[i] = X[i] - h * Xd[i]
+    vm1 = payload_kinematics_t(Xs, l_c, l_p)[1]
+    return ((vp1[0] - vm1[0]) / (2.0 * h), (vp1[1] - vm1[1]) / (2.0 * h), (vp1[2] - vm1[2]) / (2.0 * h))
+
+
 @njit(cache=True)
 def payload_acceleration(X, u, env, P, extra, l_c, l_p):
-    """Payload CG inertial acceleration, NED: the rate of v_p along X_dot (central difference)."""
-    Xd = derivatives(X, u, env, P, extra)
-    h = 1e-4
-    _, vp1, _, _, _, _ = payload_kinematics(X + h * Xd, l_c, l_p)
-    _, vm1, _, _, _, _ = payload_kinematics(X - h * Xd, l_c, l_p)
-    return (vp1 - vm1) / (2.0 * h)
+    """:func:`payload_acceleration_t` as an array."""
+    a = payload_acceleration_t(X, u, env, P, extra, l_c, l_p)
+    out = np.empty(3)
+    out[0] = a[0]
+    out[1] = a[1]
+    out[2] = a[2]
+    return out
 
 
 @njit(cache=True)

@@ -20,11 +20,17 @@ from numba import njit
 
 from .actuators import actuators_step
 from .atmosphere import isa
-from .dynamics import IN, IPHI, IPSI, IPSPC, ITHE, ITHPC, N_STATE, derivatives
-from .frames import C_bn_t, m_v, v3
+from .dynamics import IN, IPHI, IPSI, IPSPC, ITHE, ITHPC, N_STATE
+from .frames import C_bn_t, euler_from_C_bn_t, m_v, quat_from_C_bn_t, v3
 from .integrate import rk4_step_into, rk4_work
 from .packing import G0
-from .payload import domain_code, payload_down, payload_kinematics, payload_kinematics_t
+from .payload import (
+    domain_code,
+    payload_acceleration_t,
+    payload_down,
+    payload_kinematics,
+    payload_kinematics_t,
+)
 
 # --- the simulation's constants and step outputs: one float vector ``k`` ---------------
 K_DT = 0  #: physics step, s
@@ -91,52 +97,11 @@ T_EULER_C, T_OMEGA_C, T_V_C = 28, 31, 34
 T_SCALARS = 37  #: airspeed, alpha_c, beta_c, theta_pc, psi_pc, alt_msl, rho, delta_left, delta_right, thrust
 N_TRUTH = 47
 
-_ACC_STEP = 1e-4  #: state step along X_dot of the payload-acceleration central difference
-
-
 @njit(cache=True)
 def _put3(out, i, v):
     out[i] = v[0]
     out[i + 1] = v[1]
     out[i + 2] = v[2]
-
-
-@njit(cache=True)
-def _quat_nb(C):
-    """Unit quaternion [w, x, y, z] (w >= 0) of body -> NED for C = C_bn (NED -> body), a 9-tuple.
-
-    :func:`~ppg_sitl.frames.quat_from_C_nb` of C^T: m[i, j] = C[3 j + i]."""
-    m00, m01, m02 = C[0], C[3], C[6]
-    m10, m11, m12 = C[1], C[4], C[7]
-    m20, m21, m22 = C[2], C[5], C[8]
-    tr = m00 + m11 + m22
-    if tr > 0:
-        s = math.sqrt(tr + 1.0) * 2
-        w, x, y, z = 0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s
-    elif m00 > m11 and m00 > m22:
-        s = math.sqrt(1.0 + m00 - m11 - m22) * 2
-        w, x, y, z = (m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s
-    elif m11 > m22:
-        s = math.sqrt(1.0 + m11 - m00 - m22) * 2
-        w, x, y, z = (m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s
-    else:
-        s = math.sqrt(1.0 + m22 - m00 - m11) * 2
-        w, x, y, z = (m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    if w < 0:
-        n = -n
-    return w / n, x / n, y / n, z / n
-
-
-@njit(cache=True)
-def _euler(C):
-    """3-2-1 Euler angles of a NED -> body 9-tuple (:func:`~ppg_sitl.frames.euler_from_C_bn`)."""
-    s = -C[2]
-    if s > 1.0:
-        s = 1.0
-    elif s < -1.0:
-        s = -1.0
-    return math.atan2(C[5], C[8]), math.asin(s), math.atan2(C[1], C[0])
 
 
 @njit(cache=True)
@@ -153,21 +118,12 @@ def truth_vector(X, u, env, P, extra, k, flying):
     pos = (X[IN] + r_ned[0], X[IN + 1] + r_ned[1], X[IN + 2] + r_ned[2])
     wind = v3(env, 1)
     if flying:
-        Xd = derivatives(X, u, env, P, extra)
-        h = _ACC_STEP
-        Xs = np.empty(N_STATE)
-        for i in range(N_STATE):
-            Xs[i] = X[i] + h * Xd[i]
-        vp1 = payload_kinematics_t(Xs, l_c, l_p)[1]
-        for i in range(N_STATE):
-            Xs[i] = X[i] - h * Xd[i]
-        vm1 = payload_kinematics_t(Xs, l_c, l_p)[1]
-        acc = ((vp1[0] - vm1[0]) / (2.0 * h), (vp1[1] - vm1[1]) / (2.0 * h), (vp1[2] - vm1[2]) / (2.0 * h))
+        acc = payload_acceleration_t(X, u, env, P, extra, l_c, l_p)
         W_c = m_v(C_cn, wind)
         v_air_c = (X[0] - W_c[0], X[1] - W_c[1], X[2] - W_c[2])
     else:
         pos = (pos[0], pos[1], 0.0)
-        C_pn = C_bn_t(0.0, 0.0, _euler(C_pn)[2])
+        C_pn = C_bn_t(0.0, 0.0, euler_from_C_bn_t(C_pn)[2])
         v_p = (0.0, 0.0, 0.0)
         acc = (0.0, 0.0, 0.0)
         w_p = (0.0, 0.0, 0.0)
@@ -176,12 +132,12 @@ def truth_vector(X, u, env, P, extra, k, flying):
     _put3(out, T_POS, pos)
     _put3(out, T_VEL, v_p)
     _put3(out, T_ACC, acc)
-    q = _quat_nb(C_pn)
+    q = quat_from_C_bn_t(C_pn)
     out[T_Q] = q[0]
     out[T_Q + 1] = q[1]
     out[T_Q + 2] = q[2]
     out[T_Q + 3] = q[3]
-    _put3(out, T_EULER_P, _euler(C_pn))
+    _put3(out, T_EULER_P, euler_from_C_bn_t(C_pn))
     _put3(out, T_OMEGA_P, w_p)
     _put3(out, T_SF, m_v(C_pn, (acc[0], acc[1], acc[2] - G0)))
     _put3(out, T_VAIR_P, m_v(C_pn, (v_p[0] - wind[0], v_p[1] - wind[1], v_p[2] - wind[2])))
