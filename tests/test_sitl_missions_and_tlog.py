@@ -1,4 +1,5 @@
-"""Mission upload and download over UDP against the vehicle in lock-step (--speedup max).
+"""Mission upload and download over UDP against the vehicle in lock-step (--speedup max), and the
+tlog a killed vehicle leaves behind.
 
 The item timeouts belong to the link: a client that takes its time between
 items (as a GCS on a slow radio does) must not see its upload cancelled
