@@ -34,11 +34,9 @@ class GcsLink:
         self.enabled = bool(enabled)
         self.on_change = on_change
         self.clock = clock
-        self.seen: set[tuple[int, int]] = set()  #: (sysid, compid) of every GCS heard
         self.last_sim: float | None = None
         self.last_wall: float | None = None
         self.lost = False
-        self.losses = 0
 
     @property
     def failsafe(self) -> bool:
@@ -49,7 +47,6 @@ class GcsLink:
         """Feed every HEARTBEAT received; only GCS heartbeats count."""
         if int(msg.type) != M.MAV_TYPE_GCS:
             return
-        self.seen.add((msg.get_srcSystem(), msg.get_srcComponent()))
         self.last_sim = t_sim
         self.last_wall = self.clock()
         if self.lost:
@@ -65,6 +62,5 @@ class GcsLink:
         silent_wall = self.clock() - self.last_wall
         if silent_sim > self.timeout_s and silent_wall > self.timeout_s:
             self.lost = True
-            self.losses += 1
             if self.on_change is not None:
                 self.on_change(True, f"GCS link lost: no heartbeat for {min(silent_sim, silent_wall):.1f} s")

@@ -129,9 +129,6 @@ class ModeService:
             return None
         return next((m for m in self.modes if m.standard == standard), None)
 
-    def mode_by_name(self, name: str) -> FlightMode | None:
-        return next((m for m in self.modes if m.name.upper() == name.upper()), None)
-
     # --- requests --------------------------------------------------------------
     def request(self, mode: FlightMode | None) -> int:
         """Switch to ``mode``; a MAV_RESULT."""

@@ -98,16 +98,3 @@ class Signing:
             return "Signing disabled by SETUP_SIGNING"
         self.set_key(key, ts)
         return "Signing key set by SETUP_SIGNING"
-
-    def counts(self) -> dict[str, int]:
-        """Signature counters summed over the receiving parsers."""
-        out = {"goodsig": 0, "badsig": 0, "unsigned": 0, "rejected": 0}
-        for codec, outgoing in self.codecs:
-            if outgoing:
-                continue
-            s = codec.signing
-            out["goodsig"] += s.goodsig_count
-            out["badsig"] += s.badsig_count
-            out["unsigned"] += s.unsigned_count
-            out["rejected"] += s.reject_count
-        return out
