@@ -4,13 +4,13 @@ Flies 600 s from a glide trim at 1000 m at the default physics rate
 (``vehicle.simulation.physics_rate_hz``):
 
 1. stepped from Python one RK4 step at a time, as the SITL loop does, with
-   :class:`ppg_sitl.integrate.Stepper` (no allocation per step) and with the
-   plain :func:`~ppg_sitl.integrate.rk4_step` call;
-2. in one compiled loop, :func:`~ppg_sitl.integrate.rk4_advance`;
+   :class:`ppg_sitl.model.integrate.Stepper` (no allocation per step) and with the
+   plain :func:`~ppg_sitl.model.integrate.rk4_step` call;
+2. in one compiled loop, :func:`~ppg_sitl.model.integrate.rk4_advance`;
 3. the JSBSim paraglider shipped with the ``jsbsim`` package (a 6-DOF rigid
    body) at the same rate, stepped from Python with ``fdm.run()``;
 
-and a batch of N vehicles with :func:`~ppg_sitl.integrate.rk4_batch`
+and a batch of N vehicles with :func:`~ppg_sitl.model.integrate.rk4_batch`
 (N = 1, 100, 10000).  Prints the figures and the ratio ours / JSBSim.
 
     python benchmarks/bench_model.py [--quick]
@@ -27,14 +27,14 @@ import tracemalloc
 
 import numpy as np
 
-from ppg_sitl.dynamics import derivatives
-from ppg_sitl.integrate import Stepper, rk4_advance, rk4_batch, rk4_step
-from ppg_sitl.model import Model
+from ppg_sitl.model.dynamics import derivatives
+from ppg_sitl.model.integrate import Stepper, rk4_advance, rk4_batch, rk4_step
+from ppg_sitl.model.model import Model
 
 SIM_S = 600.0
 ALT_M = 1000.0
 V0_M_S = 9.5
-# the trim-ish glide state of the original default vehicle, if ppg_sitl.trim is not there
+# the trim-ish glide state of the original default vehicle, if ppg_sitl.analysis.trim is not there
 FALLBACK_X = np.array([9.21, 0, 2.49, 0, 0, 0, 0, 0, -0.0843, 0, 0, 0.0602, 0, 0, 0, 0])
 
 
@@ -45,7 +45,7 @@ def peak_rss_mb() -> float:
 
 def start_state(model: Model):
     try:
-        from ppg_sitl.trim import trim_glide
+        from ppg_sitl.analysis.trim import trim_glide
 
         t = trim_glide(model, alt_msl_m=ALT_M)
         return t.X.copy(), np.asarray(t.u, float), f"trim_glide (V = {t.airspeed_m_s:.2f} m/s)"

@@ -18,7 +18,7 @@ import os
 import re
 import time
 
-from ppg_sitl.mavlink.testing import SitlVehicle
+from ppg_sitl.testing.sitl_vehicle import SitlVehicle
 
 RESULT = re.compile(r"stopped at t=([\d.]+) s after (\d+) steps in ([\d.]+) s wall; deadline misses (\d+) "
                     r"\(worst ([\d.]+) ms\)")

@@ -27,10 +27,11 @@ def _numba_cache_dir() -> None:
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
     h = hashlib.sha256()
-    for f in sorted(Path(__file__).parent.glob("*.py")):
+    root = Path(__file__).parent
+    for f in sorted(root.rglob("*.py")):
         data = f.read_bytes()
         if b"numba" in data:
-            h.update(f.name.encode() + b"\0" + data)
+            h.update(f.relative_to(root).as_posix().encode() + b"\0" + data)
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ppg-sitl"
     d = base / f"numba-{h.hexdigest()[:16]}"
     try:

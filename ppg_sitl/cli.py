@@ -42,8 +42,8 @@ def _finite(kind=float, positive=False, nonneg=False):
 
 
 def _model(name):
-    from .model import Model
-    from .schema import SchemaError
+    from ppg_sitl.config.schema import SchemaError
+    from ppg_sitl.model.model import Model
 
     try:
         return Model.load(name)
@@ -53,7 +53,7 @@ def _model(name):
 
 # --- trim --------------------------------------------------------------------
 def cmd_trim(args) -> int:
-    from .trim import TrimError, trim_glide, trim_level, trim_turn
+    from ppg_sitl.analysis.trim import TrimError, trim_glide, trim_level, trim_turn
 
     model = _model(args.vehicle)
     try:
@@ -82,9 +82,9 @@ def modes_report(model) -> dict:
     """Eigenvalues beside Table 1 and the normalised matrix differences from Appendix 2."""
     from scipy.optimize import linear_sum_assignment
 
-    from .linear import linearise, modes, split, split_T, state_transform
-    from .paper import matrices, table1
-    from .trim import trim_glide
+    from ppg_sitl.analysis.linear import linearise, modes, split, split_T, state_transform
+    from ppg_sitl.analysis.paper import matrices, table1
+    from ppg_sitl.analysis.trim import trim_glide
 
     tr = trim_glide(model)
     A, B = linearise(model, tr.X, tr.u)
@@ -142,7 +142,7 @@ def cmd_modes(args) -> int:
 
 # --- simulate ------------------------------------------------------------------
 def cmd_simulate(args) -> int:
-    from . import openloop
+    from ppg_sitl.analysis import openloop
 
     model = _model(args.vehicle)
     inputs = None
@@ -169,9 +169,9 @@ def cmd_simulate(args) -> int:
 
 # --- calibrate -----------------------------------------------------------------
 def cmd_calibrate(args) -> int:
-    from .calibrate import calibrate
-    from .schema import SchemaError
-    from .vehicle import VEHICLE_DIR, dump_vehicle, load_vehicle
+    from ppg_sitl.analysis.calibrate import calibrate
+    from ppg_sitl.config.schema import SchemaError
+    from ppg_sitl.config.vehicle import VEHICLE_DIR, dump_vehicle, load_vehicle
 
     try:
         initial = load_vehicle(args.initial)
@@ -190,7 +190,7 @@ def cmd_calibrate(args) -> int:
 
 
 def cmd_vehicles(args) -> int:
-    from .vehicle import list_vehicles
+    from ppg_sitl.config.vehicle import list_vehicles
 
     for name in list_vehicles():
         print(name)
@@ -198,7 +198,11 @@ def cmd_vehicles(args) -> int:
 
 
 def cmd_mode_map(args) -> int:
-    from .mavlink.modes import bundled_modes, mavproxy_mode_map, write_mavproxy_mode_map
+    from ppg_sitl.sitl.mavlink.modes import (
+        bundled_modes,
+        mavproxy_mode_map,
+        write_mavproxy_mode_map,
+    )
 
     modes = bundled_modes()
     if args.print:
@@ -213,7 +217,7 @@ def cmd_mode_map(args) -> int:
 
 
 def cmd_params(args) -> int:
-    from .process import SitlConfig, VehicleProcess
+    from ppg_sitl.sitl.process import SitlConfig, VehicleProcess
 
     cfg = SitlConfig(vehicle=args.vehicle, gcs=None, api=("127.0.0.1", 0), tlog=False,
                      autopilot=None if args.no_autopilot else "bundled")
@@ -237,13 +241,13 @@ def cmd_params(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .vehicle import VEHICLE_DIR
+    from ppg_sitl.config.vehicle import VEHICLE_DIR
 
     p = argparse.ArgumentParser(prog="ppg-sitl", description="UAV powered paraglider SITL (Ochi & Watanabe 2011)")
     sub = p.add_subparsers(dest="verb", required=True)
 
     try:
-        from .cli_run import add_run_parser
+        from ppg_sitl.sitl.cli_run import add_run_parser
         add_run_parser(sub)
     except ImportError:  # pragma: no cover - the run verb is optional while it is being built
         pass

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from ppg_sitl.model import Model
-from ppg_sitl.trim import trim_glide
+from ppg_sitl.analysis.trim import trim_glide
+from ppg_sitl.model.model import Model
 
 
 @pytest.fixture(scope="session")

@@ -1,4 +1,4 @@
-"""The tests' own rotation matrices, written independently of ppg_sitl.frames.
+"""The tests' own rotation matrices, written independently of ppg_sitl.model.frames.
 
 Used to check the model's kinematics (eqs. 1, 2, 3, 15) from outside.
 """

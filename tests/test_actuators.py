@@ -6,8 +6,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from ppg_sitl.actuators import Actuators, BatteryModel, BrakeServo, MotorModel
-from ppg_sitl.vehicle import Battery, Brakes, Motor
+from ppg_sitl.config.vehicle import Battery, Brakes, Motor
+from ppg_sitl.sim.actuators import Actuators, BatteryModel, BrakeServo, MotorModel
 
 
 def test_brake_slew_rate_and_travel():
@@ -198,14 +198,14 @@ def test_actuators_no_thrust_on_empty_or_failed_battery():
 
 
 def test_open_circuit_curve_is_np_interp_exactly():
-    from ppg_sitl.actuators import _OCV, _SOC, _ocv_fraction
+    from ppg_sitl.sim.actuators import _OCV, _SOC, _ocv_fraction
 
     x = np.concatenate([np.random.default_rng(1).random(2000), _SOC, [0.0, 1.0, 0.05 + 1e-17]])
     assert all(_ocv_fraction(v) == np.interp(v, _SOC, _OCV) for v in x)
 
 
 def test_actuator_objects_are_views_of_the_shared_vectors():
-    from ppg_sitl import actuators as A
+    from ppg_sitl.sim import actuators as A
 
     a = Actuators(_vehicle())
     a.left.stuck = True

@@ -8,13 +8,8 @@ import sys
 import numpy as np
 import pytest
 
-from ppg_sitl.atmosphere import (
-    WindField,
-    dryden_intensities,
-    dryden_scale_lengths,
-    isa,
-    pressure_altitude,
-)
+from ppg_sitl.model.isa import isa, pressure_altitude
+from ppg_sitl.sim.atmosphere import WindField, dryden_intensities, dryden_scale_lengths
 
 # U.S. Standard Atmosphere 1976, geometric altitude: (h m, T K, p Pa, rho kg/m^3)
 US1976 = [
@@ -62,7 +57,7 @@ def test_pressure_altitude_inverts_isa():
 
 
 def test_isa_runs_without_jit():
-    code = "from ppg_sitl.atmosphere import isa, pressure_altitude; t,p,r = isa(1000.0); print(p, pressure_altitude(p))"
+    code = "from ppg_sitl.model.isa import isa, pressure_altitude; t,p,r = isa(1000.0); print(p, pressure_altitude(p))"
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     p, h = map(float, out.stdout.split())

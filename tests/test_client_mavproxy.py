@@ -31,7 +31,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil  # noqa: E402
 
-from ppg_sitl.mavlink.testing import free_udp_port  # noqa: E402
+from ppg_sitl.testing.sitl_vehicle import free_udp_port  # noqa: E402
 
 MISSION = Path(__file__).resolve().parent.parent / "missions" / "home-box.waypoints"
 #: MAVProxy's default module list without terrain (it downloads SRTM tiles)

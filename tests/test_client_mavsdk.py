@@ -188,7 +188,7 @@ import pytest  # noqa: E402
 if importlib.util.find_spec("mavsdk") is None:
     pytest.skip("mavsdk is not installed", allow_module_level=True)
 
-from ppg_sitl.mavlink.testing import SitlVehicle, free_udp_port  # noqa: E402
+from ppg_sitl.testing.sitl_vehicle import SitlVehicle, free_udp_port  # noqa: E402
 
 CHILD_TIMEOUT_S = 150
 

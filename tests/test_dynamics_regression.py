@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ppg_sitl import packing as k
-from ppg_sitl.dynamics import (
+from ppg_sitl.model import packing as k
+from ppg_sitl.model.dynamics import (
     _solve_aug,
     body_rows,
     body_terms,
@@ -28,7 +28,7 @@ from ppg_sitl.dynamics import (
     eom,
     tensions,
 )
-from ppg_sitl.integrate import Stepper, rk4_advance, rk4_batch, rk4_run, rk4_step
+from ppg_sitl.model.integrate import Stepper, rk4_advance, rk4_batch, rk4_run, rk4_step
 
 REF = Path(__file__).parent / "data" / "dynamics_reference.npz"
 RTOL = 1e-12
@@ -198,8 +198,8 @@ def test_runs_without_jit():
     code = (
         "import numpy as np\n"
         f"d = np.load({str(REF)!r})\n"
-        "from ppg_sitl.dynamics import derivatives\n"
-        "from ppg_sitl.integrate import rk4_step\n"
+        "from ppg_sitl.model.dynamics import derivatives\n"
+        "from ppg_sitl.model.integrate import rk4_step\n"
         "err = 0.0\n"
         "for i in range(len(d['X'])):\n"
         "    a = (d['X'][i], d['u'][i], d['env'][i], d['P'], d['extra'][i])\n"
@@ -216,7 +216,7 @@ def test_runs_without_jit():
 
 
 def test_fast_path_agrees_with_reference_for_current_default_vehicle():
-    from ppg_sitl.model import Model
+    from ppg_sitl.model.model import Model
 
     P = Model.load().P
     for X, u, env, P_, extra in random_cases(P, 100, seed=5):

@@ -8,9 +8,9 @@ import struct
 
 import pytest
 
-from ppg_sitl.mavlink.dialect import mavlink as M
-from ppg_sitl.mavlink.dialect import new_codec
-from ppg_sitl.mavlink.fastpack import Frame
+from ppg_sitl.sitl.mavlink.dialect import mavlink as M
+from ppg_sitl.sitl.mavlink.dialect import new_codec
+from ppg_sitl.sitl.mavlink.fastpack import Frame
 
 _INT = {"uint8_t": (0, 255), "int8_t": (-128, 127), "uint16_t": (0, 65535), "int16_t": (-32768, 32767),
         "uint32_t": (0, 2**32 - 1), "int32_t": (-2**31, 2**31 - 1), "uint64_t": (0, 2**64 - 1),
@@ -71,8 +71,8 @@ def test_all_zero_payload_keeps_one_byte_and_decodes():
 
 
 def test_the_vehicles_own_telemetry_frames_like_pymavlink(tmp_path):
-    from ppg_sitl.mavlink.telemetry import DEFAULT_RATES_HZ, statustext_msgs
-    from ppg_sitl.process import SitlConfig, VehicleProcess
+    from ppg_sitl.sitl.mavlink.telemetry import DEFAULT_RATES_HZ, statustext_msgs
+    from ppg_sitl.sitl.process import SitlConfig, VehicleProcess
 
     p = VehicleProcess(SitlConfig(gcs=None, api=("127.0.0.1", 0), tlog=False, autopilot=None,
                                   log_dir=str(tmp_path)))

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from ppg_sitl.geo import (
+from ppg_sitl.sim.geo import (
     bearing_distance,
     geodetic_to_ned,
     ned_to_geodetic,

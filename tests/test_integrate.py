@@ -3,7 +3,7 @@
 10 s of the differential-impulse manoeuvre (right brake 0.1 for 0.5 s at
 t = 2 s) from the steady glide at 1000 m.  The inputs are piecewise constant,
 so the reference integrates each constant-input segment separately with
-scipy's Radau (rtol = atol = 1e-11) on :func:`ppg_sitl.dynamics.derivatives`,
+scipy's Radau (rtol = atol = 1e-11) on :func:`ppg_sitl.model.dynamics.derivatives`,
 cross-checked with DOP853 at 1e-13.  (DOP853 at 1e-11 is *not* good enough
 here: it is off by ~1e-7 rad/s in r_c and r_pc, the states of the stiff
 -121 1/s canopy-yaw mode, more than RK4's own error at 800 Hz.)
@@ -18,11 +18,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from ppg_sitl.dynamics import derivatives
-from ppg_sitl.integrate import Stepper, rk4_run
-from ppg_sitl.model import Model
-from ppg_sitl.openloop import maneuver_inputs
-from ppg_sitl.trim import trim_glide
+from ppg_sitl.analysis.openloop import maneuver_inputs
+from ppg_sitl.analysis.trim import trim_glide
+from ppg_sitl.model.dynamics import derivatives
+from ppg_sitl.model.integrate import Stepper, rk4_run
+from ppg_sitl.model.model import Model
 
 DURATION = 10.0
 SEGMENTS = [(0.0, 2.0, (0.0, 0.0, 0.0)), (2.0, 2.5, (0.0, 0.0, 0.1)), (2.5, DURATION, (0.0, 0.0, 0.0))]

@@ -16,10 +16,10 @@ import time
 
 import pytest
 
-from ppg_sitl.mavlink.commands import Command
-from ppg_sitl.mavlink.dialect import mavlink as M
-from ppg_sitl.mavlink.gcs_link import GcsLink
-from ppg_sitl.mavlink.modes import (
+from ppg_sitl.sitl.mavlink.commands import Command
+from ppg_sitl.sitl.mavlink.dialect import mavlink as M
+from ppg_sitl.sitl.mavlink.gcs_link import GcsLink
+from ppg_sitl.sitl.mavlink.modes import (
     MANUAL,
     PX4_AUTO_LOITER,
     PX4_AUTO_MISSION,
@@ -29,8 +29,8 @@ from ppg_sitl.mavlink.modes import (
     decode_do_set_mode,
     write_mavproxy_mode_map,
 )
-from ppg_sitl.mavlink.signing import key_from_text
-from ppg_sitl.mavlink.testing import SitlVehicle
+from ppg_sitl.sitl.mavlink.signing import key_from_text
+from ppg_sitl.testing.sitl_vehicle import SitlVehicle
 
 CUSTOM = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 MISSION = FlightMode("MISSION", PX4_MAIN_AUTO, PX4_AUTO_MISSION, standard=M.MAV_STANDARD_MODE_MISSION)

@@ -12,13 +12,13 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil  # noqa: E402
 
-from ppg_sitl.mavlink.dialect import mavlink as M  # noqa: E402
-from ppg_sitl.mavlink.dialect import new_codec  # noqa: E402
-from ppg_sitl.mavlink.endpoint import TlogWriter, UdpEndpoint, parse_hostport  # noqa: E402
-from ppg_sitl.mavlink.inputs import InputMixer  # noqa: E402
-from ppg_sitl.mavlink.missions import MissionProtocol, MissionStore  # noqa: E402
-from ppg_sitl.mavlink.params import ParamDef, ParamProtocol, ParamStore  # noqa: E402
-from ppg_sitl.mavlink.telemetry import StreamScheduler, statustext_msgs  # noqa: E402
+from ppg_sitl.sitl.mavlink.dialect import mavlink as M  # noqa: E402
+from ppg_sitl.sitl.mavlink.dialect import new_codec  # noqa: E402
+from ppg_sitl.sitl.mavlink.endpoint import TlogWriter, UdpEndpoint, parse_hostport  # noqa: E402
+from ppg_sitl.sitl.mavlink.inputs import InputMixer  # noqa: E402
+from ppg_sitl.sitl.mavlink.missions import MissionProtocol, MissionStore  # noqa: E402
+from ppg_sitl.sitl.mavlink.params import ParamDef, ParamProtocol, ParamStore  # noqa: E402
+from ppg_sitl.sitl.mavlink.telemetry import StreamScheduler, statustext_msgs  # noqa: E402
 
 GCS = new_codec(255, 190)
 
@@ -213,12 +213,12 @@ def test_endpoint_survives_garbage_and_tlog_reads_back(tmp_path):
 
 
 def test_simulation_failure_stops_vehicle_without_nan():
-    from ppg_sitl.process import SitlConfig, VehicleProcess
+    from ppg_sitl.sitl.process import SitlConfig, VehicleProcess
 
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     rx.bind(("127.0.0.1", 0))
     rx.settimeout(0.2)
-    cfg = SitlConfig(sim="fake", gcs=rx.getsockname(), api=("127.0.0.1", 0), tlog=False, autopilot=None,
+    cfg = SitlConfig(sim="ppg_sitl.testing.fakesim:create_sim", gcs=rx.getsockname(), api=("127.0.0.1", 0), tlog=False, autopilot=None,
                      speedup=math.inf, duration_s=3.0)
     p = VehicleProcess(cfg)
     for _ in range(400):

@@ -4,7 +4,7 @@ Two independent checks of the elimination of the joint forces that leads to
 E(x) x_dot = F(x, u) (eq. 35):
 
 1. at random states, inputs, winds and extra loads, the joint forces
-   recovered by :func:`ppg_sitl.dynamics.tensions` close every separate body
+   recovered by :func:`ppg_sitl.model.dynamics.tensions` close every separate body
    balance (payload force eq. 5, canopy force eq. 7, payload moment eq. 13,
    canopy moment eq. 21, relative-yaw law eq. 28);
 2. along an RK4 trajectory, the payload's inertial acceleration and angular
@@ -21,11 +21,10 @@ import math
 
 import numpy as np
 
-from ppg_sitl import packing as pk
-from ppg_sitl.dynamics import N_EXTRA, derivatives, tensions
-from ppg_sitl.integrate import rk4_run
-
-from .reference_kinematics import dcm_nc, t_pc
+from ppg_sitl.model import packing as pk
+from ppg_sitl.model.dynamics import N_EXTRA, derivatives, tensions
+from ppg_sitl.model.integrate import rk4_run
+from tests.reference_kinematics import dcm_nc, t_pc
 
 G = 9.80665
 

@@ -27,13 +27,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ppg_sitl import packing as pk
-from ppg_sitl.integrate import rk4_run
-from ppg_sitl.model import Model
-from ppg_sitl.schema import to_mapping
-from ppg_sitl.vehicle import load_vehicle, vehicle_from_mapping
-
-from .reference_kinematics import dcm_nc, t_pc
+from ppg_sitl.config.schema import to_mapping
+from ppg_sitl.config.vehicle import load_vehicle, vehicle_from_mapping
+from ppg_sitl.model import packing as pk
+from ppg_sitl.model.integrate import rk4_run
+from ppg_sitl.model.model import Model
+from tests.reference_kinematics import dcm_nc, t_pc
 
 G = 9.80665
 RHO = 1.225
@@ -144,7 +143,7 @@ def _schedule(rate_hz, duration, fn):
 
 
 def test_symmetric_inputs_keep_lateral_states_zero():
-    from ppg_sitl.trim import trim_glide
+    from ppg_sitl.analysis.trim import trim_glide
 
     model = Model.load("default")
     tr = trim_glide(model)
@@ -167,7 +166,7 @@ def test_symmetric_inputs_keep_lateral_states_zero():
 
 
 def _brake_step(model, side):
-    from ppg_sitl.trim import trim_glide
+    from ppg_sitl.analysis.trim import trim_glide
 
     tr = trim_glide(model)
     hz = model.vehicle.simulation.physics_rate_hz

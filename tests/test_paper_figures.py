@@ -2,7 +2,7 @@
 
 The numbers are copied here from the paper (section 4.1 trim, Table 1,
 Appendix 2) so that the test does not depend on the package's own copy of
-them (``ppg_sitl/reference/ochi_watanabe_2011.yaml``, checked against these
+them (``ppg_sitl/config/reference/ochi_watanabe_2011.yaml``, checked against these
 numbers below).  The matrix bounds are the normalised Frobenius differences
 ||M - M_paper||_F / ||M_paper||_F with some margin over today's values
 (A_long 0.049, B_long 0.002, A_lat 0.0013, B_lat 0.0011, T 1e-4).
@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ppg_sitl.linear import linearise, modes, split, split_T, state_transform
-from ppg_sitl.model import Model
-from ppg_sitl.trim import trim_glide
+from ppg_sitl.analysis.linear import linearise, modes, split, split_T, state_transform
+from ppg_sitl.analysis.trim import trim_glide
+from ppg_sitl.model.model import Model
 
 # --- section 4.1: steady glide, no thrust, no brake --------------------------------
 TRIM = {"airspeed_m_s": 9.54, "alpha_deg": 15.1, "theta_c_deg": 3.45, "theta_pc_deg": -4.83}
@@ -120,7 +120,7 @@ def test_oscillatory_modes_table_1(default):
               f"zeta {z_m:.4f} ({zeta})")
         assert abs(wn_m - wn) < 0.05 * wn, name
         assert abs(z_m - zeta) < 0.03, name
-        # and ppg_sitl.linear.modes gives it the paper's name
+        # and ppg_sitl.analysis.linear.modes gives it the paper's name
         assert (blk, name) in named
         assert abs(named[(blk, name)].eigenvalue - mine) < 1e-9
 
@@ -154,7 +154,7 @@ def test_appendix_2_matrices(default):
 
 def test_package_reference_copy_matches_paper():
     """The package's transcription of the paper (used by calibrate and `modes`) matches ours."""
-    from ppg_sitl.paper import matrices, table1, trim_published
+    from ppg_sitl.analysis.paper import matrices, table1, trim_published
 
     m = matrices()
     for k, ref in PAPER.items():
@@ -210,9 +210,9 @@ def test_calibration_refit_reproduces_default():
     (The fit from the geometry-based first guesses in default_initial.yaml is path-dependent:
     with the present Jacobian settings it ends in a worse local minimum, cost ~3.6 instead of
     ~0.42, with A_lat 17 % off; the bundled default is the better minimum, refined.)"""
-    from ppg_sitl.calibrate import calibrate
-    from ppg_sitl.schema import to_mapping
-    from ppg_sitl.vehicle import load_vehicle
+    from ppg_sitl.analysis.calibrate import calibrate
+    from ppg_sitl.config.schema import to_mapping
+    from ppg_sitl.config.vehicle import load_vehicle
 
     bundled = load_vehicle("default")
     veh, report = calibrate(bundled, max_nfev=150)

@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from ppg_sitl.atmosphere import isa
-from ppg_sitl.geo import geodetic_to_ned
-from ppg_sitl.sensors import SensorSuite, quat_to_dcm
-from ppg_sitl.truth import Truth
-from ppg_sitl.vehicle import Sensors
+from ppg_sitl.config.vehicle import Sensors
+from ppg_sitl.model.isa import isa
+from ppg_sitl.sim.geo import geodetic_to_ned
+from ppg_sitl.sim.sensors import SensorSuite, quat_to_dcm
+from ppg_sitl.sim.truth import Truth
 
 HOME = (46.5, 6.6, 400.0)
 G = 9.80665

@@ -1,6 +1,6 @@
 """SensorSuite against a frozen reference copy of its original (pre-optimisation) code.
 
-The optimised :class:`~ppg_sitl.sensors.SensorSuite` must give the same
+The optimised :class:`~ppg_sitl.sim.sensors.SensorSuite` must give the same
 samples as this straightforward implementation for the same seed, call for
 call: the same random numbers used for the same things, the same noise, bias,
 latency and Gauss-Markov models, and run-time changes of every mutable
@@ -18,11 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from ppg_sitl.atmosphere import isa, pressure_altitude
-from ppg_sitl.geo import ned_to_geodetic
-from ppg_sitl.sensors import GpsSample, ImuSample, SensorSuite
-from ppg_sitl.truth import Truth
-from ppg_sitl.vehicle import Sensors
+from ppg_sitl.config.vehicle import Sensors
+from ppg_sitl.model.isa import isa, pressure_altitude
+from ppg_sitl.sim.geo import ned_to_geodetic
+from ppg_sitl.sim.sensors import GpsSample, ImuSample, SensorSuite
+from ppg_sitl.sim.truth import Truth
 
 HOME = (46.5, 6.6, 400.0)
 UNKNOWN_ACCURACY_M = 655.35
@@ -339,8 +339,8 @@ def test_same_samples_as_reference_without_noise():
 
 def test_same_samples_as_reference_on_simulation_truth():
     """The simulator's truth records (array views into one buffer) and its call pattern."""
-    from ppg_sitl.sim import Simulation
-    from ppg_sitl.vehicle import load_vehicle
+    from ppg_sitl.config.vehicle import load_vehicle
+    from ppg_sitl.sim.simulation import Simulation
 
     sim = Simulation(load_vehicle("default"), seed=5)
     ref = RefSensorSuite(sim.vehicle.sensors, *sim.home[:3], seed=5)

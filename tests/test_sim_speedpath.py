@@ -1,6 +1,6 @@
 """The compiled simulation step and truth against the plain-Python reference they replaced.
 
-:class:`ppg_sitl.sim.Simulation` advances actuators, RK4 step, domain and
+:class:`ppg_sitl.sim.simulation.Simulation` advances actuators, RK4 step, domain and
 ground checks in one compiled kernel and builds its :class:`Truth` from one
 compiled kernel's flat output.  This module keeps the earlier pure-Python
 path (actuator objects stepped one by one, the model functions called from
@@ -18,16 +18,17 @@ import os
 import numpy as np
 import pytest
 
-from ppg_sitl.atmosphere import WindField, isa
-from ppg_sitl.dynamics import IN, IPHI, IPSI, IPSPC, ITHE, ITHPC
-from ppg_sitl.frames import C_bn, euler_from_C_bn
-from ppg_sitl.integrate import rk4_step
-from ppg_sitl.model import Model
-from ppg_sitl.packing import G0, L_C, L_P
-from ppg_sitl.payload import domain_code, payload_acceleration, payload_kinematics
-from ppg_sitl.sim import Simulation
-from ppg_sitl.trim import trim_glide
-from ppg_sitl.vehicle import load_vehicle
+from ppg_sitl.analysis.trim import trim_glide
+from ppg_sitl.config.vehicle import load_vehicle
+from ppg_sitl.model.dynamics import IN, IPHI, IPSI, IPSPC, ITHE, ITHPC
+from ppg_sitl.model.frames import C_bn, euler_from_C_bn
+from ppg_sitl.model.integrate import rk4_step
+from ppg_sitl.model.isa import isa
+from ppg_sitl.model.model import Model
+from ppg_sitl.model.packing import G0, L_C, L_P
+from ppg_sitl.model.payload import domain_code, payload_acceleration, payload_kinematics
+from ppg_sitl.sim.atmosphere import WindField
+from ppg_sitl.sim.simulation import Simulation
 
 NO_JIT = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
 RTOL = 1e-9
@@ -399,7 +400,7 @@ def test_scenarios_exercise_what_they_claim():
 
 
 def test_allocation_free_payload_kinematics_matches_the_array_form():
-    from ppg_sitl.payload import payload_down, payload_kinematics_t
+    from ppg_sitl.model.payload import payload_down, payload_kinematics_t
 
     v = load_vehicle("default")
     sim = Simulation(v)
@@ -419,7 +420,7 @@ def test_allocation_free_payload_kinematics_matches_the_array_form():
 def test_truth_from_fields_is_the_dataclass_record():
     from dataclasses import asdict, replace
 
-    from ppg_sitl.truth import Truth
+    from ppg_sitl.sim.truth import Truth
 
     tr = Simulation(load_vehicle("default")).truth()
     fields = {k: getattr(tr, k) for k in Truth.__dataclass_fields__}

@@ -11,8 +11,8 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from ppg_sitl.mavlink.dialect import mavlink as M
-from ppg_sitl.mavlink.testing import free_udp_port
+from ppg_sitl.sitl.mavlink.dialect import mavlink as M
+from ppg_sitl.testing.sitl_vehicle import free_udp_port
 
 
 def _listener(port):

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import time
 
-from ppg_sitl.mavlink.dialect import mavlink as M
-from ppg_sitl.mavlink.testing import SitlVehicle
+from ppg_sitl.sitl.mavlink.dialect import mavlink as M
+from ppg_sitl.testing.sitl_vehicle import SitlVehicle
 
 
 def _items(n):

@@ -5,8 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from ppg_sitl.mavlink.dialect import mavlink as M
-from ppg_sitl.mavlink.testing import SitlVehicle
+from ppg_sitl.sitl.mavlink.dialect import mavlink as M
+from ppg_sitl.testing.sitl_vehicle import SitlVehicle
 
 
 def _cli(*args, timeout=180):

@@ -15,8 +15,8 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil  # noqa: E402
 
-from ppg_sitl.mavlink.dialect import mavlink as M  # noqa: E402
-from ppg_sitl.mavlink.testing import SitlVehicle  # noqa: E402
+from ppg_sitl.sitl.mavlink.dialect import mavlink as M  # noqa: E402
+from ppg_sitl.testing.sitl_vehicle import SitlVehicle  # noqa: E402
 
 
 def _unwrap_deg(a):
@@ -165,10 +165,6 @@ def test_commands_acks_capabilities_home_and_targets():
 
 @pytest.mark.parametrize("sim", ["fake", "model"])
 def test_rc_override_right_brake_turns_right(sim):
-    from ppg_sitl.mavlink.testing import HAVE_MODEL
-
-    if sim == "model" and not HAVE_MODEL:
-        pytest.skip("ppg_sitl.sim not available")
     with SitlVehicle("--speedup", "10" if sim == "fake" else "max", sim=sim) as v:
         assert v.wait_heartbeat(30)
         v.set_interval(M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION, 5)
@@ -230,10 +226,6 @@ def test_external_autopilot_servo_outputs_fly_and_failsafe():
 
 @pytest.mark.parametrize("sim", ["fake", "model"])
 def test_touchdown_reported_and_landed_state(sim):
-    from ppg_sitl.mavlink.testing import HAVE_MODEL
-
-    if sim == "model" and not HAVE_MODEL:
-        pytest.skip("ppg_sitl.sim not available")
     with SitlVehicle("--speedup", "max", "--start-agl", "12", sim=sim) as v:
         st = v.recv("STATUSTEXT", 30, cond=lambda m: m.text.startswith("Touchdown"))
         assert st is not None
@@ -246,10 +238,6 @@ def test_touchdown_reported_and_landed_state(sim):
 
 @pytest.mark.parametrize("sim", ["fake", "model"])
 def test_failures_injected_by_parameter(tmp_path, sim):
-    from ppg_sitl.mavlink.testing import HAVE_MODEL
-
-    if sim == "model" and not HAVE_MODEL:
-        pytest.skip("ppg_sitl.sim not available")
     with SitlVehicle("--speedup", "10" if sim == "fake" else "max", "--truth-log", sim=sim,
                      log_dir=tmp_path) as v:
         assert v.wait_heartbeat()

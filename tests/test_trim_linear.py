@@ -18,8 +18,7 @@ import math
 import numpy as np
 import pytest
 
-from ppg_sitl import packing as pk
-from ppg_sitl.linear import (
+from ppg_sitl.analysis.linear import (
     LAT_IDX,
     LONG_IDX,
     coupling_norm,
@@ -28,7 +27,8 @@ from ppg_sitl.linear import (
     split,
     state_transform,
 )
-from ppg_sitl.trim import TrimError, trim_level, trim_turn
+from ppg_sitl.analysis.trim import TrimError, trim_level, trim_turn
+from ppg_sitl.model import packing as pk
 
 PAPER_LEVEL_THRUST_N = 200.0   # section 4.3: "thrust converges to approximately 200 N" at 8 m/s
 
@@ -179,7 +179,7 @@ def test_state_transform_matches_eqs_48_52(model, glide):
 
 def test_state_transform_is_first_order_map(model, glide):
     """T maps small canopy-state perturbations to payload-state perturbations of the exact map."""
-    from ppg_sitl.linear import canopy_to_payload
+    from ppg_sitl.analysis.linear import canopy_to_payload
 
     l_c, l_p = model.P[pk.L_C], model.P[pk.L_P]
     T = state_transform(model, glide.X)

@@ -8,8 +8,8 @@ import math
 import pytest
 import yaml
 
-from ppg_sitl.schema import SchemaError, to_mapping
-from ppg_sitl.vehicle import (
+from ppg_sitl.config.schema import SchemaError, to_mapping
+from ppg_sitl.config.vehicle import (
     VEHICLE_DIR,
     list_vehicles,
     load_vehicle,

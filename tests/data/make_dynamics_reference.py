@@ -7,9 +7,9 @@ the current code, which defeats its purpose.  Run from the repository root.
 
 import numpy as np
 
-from ppg_sitl.dynamics import body_terms, derivatives, eom, tensions
-from ppg_sitl.integrate import rk4_advance, rk4_batch, rk4_run, rk4_step
-from ppg_sitl.model import Model
+from ppg_sitl.model.dynamics import body_terms, derivatives, eom, tensions
+from ppg_sitl.model.integrate import rk4_advance, rk4_batch, rk4_run, rk4_step
+from ppg_sitl.model.model import Model
 
 P = Model.load().P
 rng = np.random.default_rng(20240611)
