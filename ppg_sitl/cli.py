@@ -53,11 +53,21 @@ def _model(name):
 
 # --- trim --------------------------------------------------------------------
 def cmd_trim(args) -> int:
-    from ppg_sitl.analysis.trim import TrimError, trim_glide, trim_level, trim_turn
+    from ppg_sitl.analysis.trim import (
+        TrimError,
+        trim_forward_speed,
+        trim_glide,
+        trim_level,
+        trim_turn,
+    )
 
     model = _model(args.vehicle)
+    if args.airspeed is not None and getattr(args, "forward_speed", None) is not None:
+        raise CliError("give --airspeed or --forward-speed, not both")
     try:
-        if args.airspeed is not None:
+        if getattr(args, "forward_speed", None) is not None:
+            tr = trim_forward_speed(model, args.forward_speed, alt_msl_m=args.alt)
+        elif args.airspeed is not None:
             tr = trim_level(model, args.airspeed, alt_msl_m=args.alt)
         elif args.delta_r is not None:
             tr = trim_turn(model, args.delta_r, alt_msl_m=args.alt)
@@ -66,10 +76,12 @@ def cmd_trim(args) -> int:
     except TrimError as exc:
         raise CliError(str(exc)) from None
     s = tr.summary()
+    s["forward_speed_m_s"] = float(tr.X[0])  # canopy body-axis u_c
     if args.json:
         print(json.dumps(s, indent=2))
     else:
-        kind = ("level flight" if args.airspeed is not None else
+        level = args.airspeed is not None or getattr(args, "forward_speed", None) is not None
+        kind = ("level flight" if level else
                 "steady turn" if args.delta_r is not None else "steady glide")
         print(f"{model.vehicle.name}: {kind} at {args.alt:g} m MSL")
         for k, v in s.items():
@@ -255,6 +267,8 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("trim", help="steady glide (default), level flight (--airspeed) or turn (--delta-r)")
     t.add_argument("--vehicle", default="default")
     t.add_argument("--airspeed", type=_finite(positive=True), help="powered level flight at this airspeed, m/s")
+    t.add_argument("--forward-speed", type=_finite(positive=True),
+                   help="powered level flight at this canopy body-axis velocity u_c, m/s (solves the airspeed)")
     t.add_argument("--delta-r", type=_finite(), help="steady turn with this differential brake")
     t.add_argument("--alt", type=_finite(), default=0.0, help="altitude MSL, m (default 0)")
     t.add_argument("--json", action="store_true")

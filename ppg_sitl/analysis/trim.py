@@ -190,3 +190,34 @@ def trim_turn(model: Model, delta_r: float, brake: float | None = None, thrust_N
     if res > 1e-6:
         raise TrimError(f"no steady turn found for delta_r {delta_r} (residual {res:.2e})")
     return _report(model, state(sol.x), u, alt_msl_m, res)
+
+
+def forward_speed(tr: Trim) -> float:
+    """The canopy's body-axis velocity u_c of a trim (the speed the paper's speed loop holds)."""
+    return float(tr.X[IU])
+
+
+def trim_forward_speed(model: Model, forward_speed_m_s: float, alt_msl_m: float = 0.0,
+                       max_brake: float | None = None, tol: float = 1e-9) -> Trim:
+    """Powered level flight at a canopy body-axis velocity u_c: solves for the airspeed.
+
+    u_c = V cos(alpha) cos(beta), and alpha changes with the trim, so the
+    airspeed is found by a secant iteration on :func:`trim_level` (u_c grows
+    monotonically with V over the flyable range).
+    """
+    U = float(forward_speed_m_s)
+    if not (math.isfinite(U) and U > 0):
+        raise TrimError(f"forward speed must be a positive number, got {forward_speed_m_s}")
+    V0 = U / math.cos(math.radians(15.0))
+    t0 = trim_level(model, V0, alt_msl_m, max_brake)
+    f0 = forward_speed(t0) - U
+    V1 = V0 - f0 / max(math.cos(math.radians(t0.alpha_deg)), 0.5)
+    for _ in range(30):
+        t1 = trim_level(model, V1, alt_msl_m, max_brake)
+        f1 = forward_speed(t1) - U
+        if abs(f1) < tol:
+            return t1
+        if f1 == f0:
+            break
+        V0, f0, V1 = V1, f1, V1 - f1 * (V1 - V0) / (f1 - f0)
+    raise TrimError(f"no level flight found at forward speed {U} m/s")
