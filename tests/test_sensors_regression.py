@@ -5,8 +5,21 @@ samples as this straightforward implementation for the same seed, call for
 call: the same random numbers used for the same things, the same noise, bias,
 latency and Gauss-Markov models, and run-time changes of every mutable
 attribute taking effect at once.  Everything is compared bit for bit except
-the magnetometer, whose rotation the reference does with a numpy matmul
-(which some BLAS builds evaluate with fused multiply-adds): 1e-14 relative.
+the magnetometer, whose rotation the reference does with a numpy matmul: the
+BLAS kernel numpy picks depends on the CPU (fused multiply-adds, vector width,
+summation order), so the reference itself rounds differently from one machine
+to the next.  The other values are computed by the same sequence of IEEE
+operations on both sides (isa() and pressure_altitude() are the same compiled
+functions; numba without fastmath neither fuses nor reassociates), which any
+CPU rounds identically.
+
+The magnetometer tolerance is a few ulps of the vector's largest component,
+not of each component (see tests/tolerances.py): each component is a sum of
+three products R_ij b_j (|R_ij| <= 1, |b_j| <= |b|, max|mag| >= |b|/sqrt(3))
+plus the noise, so a fused or reordered evaluation differs by at most ~4 ulps
+of |b| per component, i.e. < 8 eps max|mag|; MAG_ULPS = 16 leaves a factor 2.
+A real change (another random number: ~mag_noise_gauss = 5e-3 G; another
+declination, field or rotation) moves it by ~1e11 of those units.
 """
 
 from __future__ import annotations
@@ -23,9 +36,11 @@ from ppg_sitl.model.isa import isa, pressure_altitude
 from ppg_sitl.sim.geo import ned_to_geodetic
 from ppg_sitl.sim.sensors import GpsSample, ImuSample, SensorSuite
 from ppg_sitl.sim.truth import Truth
+from tests.tolerances import assert_close_to_norm
 
 HOME = (46.5, 6.6, 400.0)
 UNKNOWN_ACCURACY_M = 655.35
+MAG_ULPS = 16  # the magnetometer's tolerance, in eps * max|mag| (derivation in the module docstring)
 
 # ---------------------------------------------------------------------------
 # Reference: the original implementation, verbatim apart from the names.
@@ -213,7 +228,7 @@ def _same(new, ref, fields, where):
         if isinstance(b, np.ndarray):
             assert isinstance(a, np.ndarray) and a.dtype == np.float64 and a.shape == (3,), w
             if name == "mag":
-                np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-18, err_msg=w)
+                assert_close_to_norm(a, b, MAG_ULPS, w)
             else:
                 assert _bits(a) == _bits(b), w
         elif isinstance(b, int) and not isinstance(b, bool):
@@ -379,3 +394,17 @@ def test_negative_noise_level_raises_like_numpy():
         s.gps_latency_s = 0.0
         with pytest.raises(ValueError):
             s.gps(_truth(0.0, 0))
+
+
+def test_mag_tolerance_rejects_a_real_change():
+    """MAG_ULPS passes round-off only: a 1e-6 deg declination change or one other noise draw fails."""
+    tr = _truth(0.7, 3)
+    mag = SensorSuite(Sensors(), *HOME, seed=3).imu(tr).mag
+    assert_close_to_norm(mag, RefSensorSuite(Sensors(), *HOME, seed=3).imu(tr).mag, MAG_ULPS, "same")
+    turned = RefSensorSuite(Sensors(), *HOME, seed=3)
+    turned.mag_declination_deg += 1e-6
+    other = RefSensorSuite(Sensors(), *HOME, seed=4)
+    other.accel_bias, other.gyro_bias = turned.accel_bias, turned.gyro_bias
+    for ref in (turned, other):
+        with pytest.raises(AssertionError, match="eps"):
+            assert_close_to_norm(mag, ref.imu(tr).mag, MAG_ULPS, "changed")

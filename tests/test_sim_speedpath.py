@@ -29,6 +29,7 @@ from ppg_sitl.model.packing import G0, L_C, L_P
 from ppg_sitl.model.payload import domain_code, payload_acceleration, payload_kinematics
 from ppg_sitl.sim.atmosphere import WindField
 from ppg_sitl.sim.simulation import Simulation
+from tests.tolerances import assert_close_to_norm
 
 NO_JIT = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
 RTOL = 1e-9
@@ -399,6 +400,16 @@ def test_scenarios_exercise_what_they_claim():
     assert rec[3999, 17] == rec[300, 17] > 0.1  # held while stuck
 
 
+#: Tolerance of the tuple-form kinematics against the array form, in eps * max|component| of the
+#: compared vector or matrix (tests/tolerances.py).  The array form multiplies by rotations with
+#: ``@`` (a BLAS call, whose rounding depends on the CPU: fused multiply-adds, summation order);
+#: the tuple form writes the sums out.  Each output is one rotation stage (a 3-term dot product
+#: per component, rows of norm 1) after at most a cross product: <= ~3 ulps of the input's norm
+#: per stage, and the input's norm is <= sqrt(3) max|output|, so < 8 ulps of max|output|.
+#: Measured here: <= 1.03.  16 leaves a factor 2; a wrong term or angle moves it by >> 1e6.
+KIN_ULPS = 16
+
+
 def test_allocation_free_payload_kinematics_matches_the_array_form():
     from ppg_sitl.model.payload import payload_down, payload_kinematics_t
 
@@ -409,12 +420,12 @@ def test_allocation_free_payload_kinematics_matches_the_array_form():
         X = sim.X + rng.normal(0.0, 0.3, 16)
         r, vp, C_pn, w_p, _, C_cn = payload_kinematics(X, sim._l_c, sim._l_p)
         r_t, vp_t, C_pn_t, w_p_t, C_cn_t = payload_kinematics_t(X, sim._l_c, sim._l_p)
-        np.testing.assert_allclose(r_t, r, rtol=1e-14, atol=1e-14)
-        np.testing.assert_allclose(vp_t, vp, rtol=1e-14, atol=1e-13)
-        np.testing.assert_allclose(np.reshape(C_pn_t, (3, 3)), C_pn, atol=1e-15)
-        np.testing.assert_allclose(np.reshape(C_cn_t, (3, 3)), C_cn, atol=1e-15)
-        np.testing.assert_allclose(w_p_t, w_p, rtol=1e-14, atol=1e-14)
-        assert payload_down(X, sim._l_c, sim._l_p) == pytest.approx(X[IN + 2] + r[2], rel=1e-14, abs=1e-12)
+        assert_close_to_norm(r_t, r, KIN_ULPS, "r_ned")
+        assert_close_to_norm(vp_t, vp, KIN_ULPS, "v_p_ned")
+        assert_close_to_norm(np.reshape(C_pn_t, (3, 3)), C_pn, KIN_ULPS, "C_pn")
+        assert_close_to_norm(np.reshape(C_cn_t, (3, 3)), C_cn, KIN_ULPS, "C_cn")
+        assert_close_to_norm(w_p_t, w_p, KIN_ULPS, "omega_p")
+        assert_close_to_norm([payload_down(X, sim._l_c, sim._l_p)], [X[IN + 2] + r[2]], KIN_ULPS, "down")
 
 
 def test_truth_from_fields_is_the_dataclass_record():
@@ -457,12 +468,12 @@ def test_steady_wind_sampled_once_until_it_changes():
     for _ in range(10):
         sim.step()
     assert len(calls) == 1
-    np.testing.assert_allclose(sim.env[1:4], [-3.0, 0.0, 0.0], atol=1e-15)
+    assert_close_to_norm(sim.env[1:4], [-3.0, 0.0, 0.0], 4, "wind from 0 deg")  # cos/sin: 1 ulp each
     w.from_deg = 90.0
     sim.step()
     sim.step()
     assert len(calls) == 2
-    np.testing.assert_allclose(sim.env[1:4], [0.0, -3.0, 0.0], atol=1e-12)
+    assert_close_to_norm(sim.env[1:4], [0.0, -3.0, 0.0], 4, "wind from 90 deg")
     w.turbulence_sigma_m_s = 0.5
     for _ in range(3):
         sim.step()
