@@ -89,3 +89,18 @@ class CommandDispatcher:
 
 def all_finite(*vals) -> bool:
     return all(isinstance(v, float | int) and math.isfinite(v) for v in vals)
+
+
+INT32_MAX = 2**31 - 1
+MSG_ID_MAX = 2**24 - 1  #: MAVLink 2 message ids are 24 bits
+
+
+def whole(v, lo: int, hi: int) -> int | None:
+    """``v`` (a float parameter) as a whole number in ``lo..hi``, or None (NaN, inf, a fraction,
+    out of range): how a command parameter that ends up in an integer field is checked."""
+    if not isinstance(v, float | int) or not math.isfinite(v):
+        return None
+    i = int(round(v))
+    if abs(v - i) > 1e-3 or not lo <= i <= hi:
+        return None
+    return i

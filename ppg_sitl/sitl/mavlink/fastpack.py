@@ -15,12 +15,21 @@ The payload is built once per message; :meth:`Frame.with_seq` re-stamps
 the sequence number and CRC for each link.  Signed packets go through
 pymavlink (the signing state lives in its codec).  ``tests/test_fastpack.py``
 checks every message the vehicle sends against pymavlink byte for byte.
+
+A value that does not fit its field never raises: when ``struct`` refuses
+the payload (an integer out of range, a float for an integer field, a double
+beyond float32), every value is saturated to its field's type and packed
+again (:func:`saturate`: integers clipped to the type's range, NaN -> 0,
+infinities to the range's ends, floats beyond float32 to +-FLT_MAX).
+In-range values take the first, unchanged path: the bytes stay pymavlink's.
 """
 
 from __future__ import annotations
 
+import math
+import re
 import struct
-from operator import attrgetter
+from operator import attrgetter, index
 
 try:
     from fastcrc.crc16 import mcrf4xx as _crc
@@ -31,6 +40,71 @@ from pymavlink.generator.mavcrc import x25crc
 
 _HEADER = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
+_INT_RANGE = {"b": (-2**7, 2**7 - 1), "B": (0, 2**8 - 1), "h": (-2**15, 2**15 - 1),
+              "H": (0, 2**16 - 1), "i": (-2**31, 2**31 - 1), "I": (0, 2**32 - 1),
+              "q": (-2**63, 2**63 - 1), "Q": (0, 2**64 - 1)}
+FLT_MAX = 3.4028234663852886e38
+_TOKEN = re.compile(r"(\d*)([a-zA-Z?])")
+
+#: how often a payload had to be saturated (diagnostics; a well-behaved vehicle keeps it 0)
+counts = {"saturated": 0}
+
+
+def _kinds(fmt: str) -> list[str]:
+    """The struct code of each value of a payload format ('4f' -> 4 x 'f', '50s' -> one 's')."""
+    out: list[str] = []
+    for n, code in _TOKEN.findall(fmt):
+        if code in "sp":
+            out.append(code)
+        else:
+            out.extend(code * (int(n) if n else 1))
+    return out
+
+
+def _int_value(v, lo: int, hi: int) -> int:
+    try:
+        i = index(v)
+    except TypeError:
+        try:
+            f = float(v)
+        except (TypeError, ValueError):
+            return 0
+        if f != f:
+            return 0
+        if math.isinf(f):
+            return lo if f < 0 else hi
+        i = int(round(f))
+    return lo if i < lo else hi if i > hi else i
+
+
+def _float_value(v, single: bool) -> float:
+    try:
+        f = float(v)
+    except (TypeError, ValueError, OverflowError):
+        return 0.0
+    if single and math.isfinite(f) and abs(f) > FLT_MAX:
+        return math.copysign(FLT_MAX, f)
+    return f
+
+
+def saturate(values, kinds: list[str]) -> list:
+    """``values`` made packable with the struct codes ``kinds`` (see the module docstring)."""
+    values = list(values)
+    if len(values) < len(kinds):  # a short array: zeros, as pymavlink's unset fields
+        values += [0] * (len(kinds) - len(values))
+    out = []
+    for v, k in zip(values, kinds):
+        r = _INT_RANGE.get(k)
+        if r is not None:
+            out.append(_int_value(v, r[0], r[1]))
+        elif k in "fd":
+            out.append(_float_value(v, k == "f"))
+        elif k in "sp":
+            out.append(v.encode("utf-8", "replace") if isinstance(v, str)
+                       else bytes(v) if isinstance(v, bytes | bytearray) else b"")
+        else:  # pragma: no cover - MAVLink uses none of the other codes
+            out.append(v)
+    return out
 
 
 def crc16(data: bytes) -> int:
@@ -42,12 +116,13 @@ def crc16(data: bytes) -> int:
 class _Layout:
     """How to turn one message class's instance into its payload bytes."""
 
-    __slots__ = ("unpacker", "crc_extra", "msgid", "values", "has_char")
+    __slots__ = ("unpacker", "crc_extra", "msgid", "values", "has_char", "kinds")
 
     def __init__(self, cls):
         self.unpacker = cls.unpacker
         self.crc_extra = bytes([cls.crc_extra])
         self.msgid = cls.id
+        self.kinds = _kinds(cls.unpacker.format)
         names = list(cls.ordered_fieldnames)
         lengths = dict(zip(names, cls.array_lengths))  # array_lengths follow the wire order,
         types = dict(zip(cls.fieldnames, cls.fieldtypes))  # fieldtypes the declared order
@@ -92,7 +167,11 @@ class Frame:
         values = lay.values(msg)
         if lay.has_char:  # char[] fields are held as str: bytes on the wire, as pymavlink packs them
             values = [v.encode() if isinstance(v, str) else v for v in values]
-        payload = lay.unpacker.pack(*values)
+        try:
+            payload = lay.unpacker.pack(*values)
+        except (struct.error, OverflowError, TypeError, ValueError):
+            counts["saturated"] += 1
+            payload = lay.unpacker.pack(*saturate(values, lay.kinds))
         body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 truncation, at least one byte
         n = len(body)
         self._body = body

@@ -6,6 +6,12 @@ requested message) is left in ``process.after_ack``.  Served here:
 REQUEST_MESSAGE, SET/GET_MESSAGE_INTERVAL, GET_HOME_POSITION,
 REQUEST_AUTOPILOT_CAPABILITIES, DO_SET_HOME, DO_SET_MODE and
 DO_SET_STANDARD_MODE (through the mode service).
+
+Every parameter that ends up in an integer field is checked before a command
+is accepted (a message id must be a whole number that fits MESSAGE_INTERVAL's
+uint16, an interval must fit its int32 microseconds, a home altitude must fit
+HOME_POSITION's int32 millimetres with room for GLOBAL_POSITION_INT's
+relative altitude): anything else is DENIED and changes nothing.
 """
 
 from __future__ import annotations
@@ -13,12 +19,15 @@ from __future__ import annotations
 import math
 
 from ppg_sitl.sim.geo import ned_to_geodetic
+from ppg_sitl.sitl.mavlink.commands import INT32_MAX, MSG_ID_MAX, whole
 from ppg_sitl.sitl.mavlink.dialect import mavlink
 
 M = mavlink
 CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
                 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
 FLIGHT_SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255  #: 0.1.0, FIRMWARE_VERSION_TYPE_OFFICIAL
+HOME_ALT_RANGE_M = (-1000.0, 20000.0)  #: a home below the Dead Sea or above any runway is refused
+INTERVAL_ID_MAX = 65535  #: MESSAGE_INTERVAL.message_id is a uint16
 
 
 class VehicleCommands:
@@ -37,10 +46,9 @@ class VehicleCommands:
         c.register(M.MAV_CMD_DO_SET_STANDARD_MODE, self.p.modes.cmd_do_set_standard_mode)
 
     def _cmd_request_message(self, cmd):
-        mid = cmd.p(1)
-        if not math.isfinite(mid):
+        mid = whole(cmd.p(1), 0, MSG_ID_MAX)
+        if mid is None:
             return M.MAV_RESULT_DENIED
-        mid = int(mid)
         if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             self.p.after_ack = self._autopilot_version
         elif mid == M.MAVLINK_MSG_ID_AVAILABLE_MODES:
@@ -57,14 +65,18 @@ class VehicleCommands:
         return M.MAV_RESULT_ACCEPTED
 
     def _cmd_set_interval(self, cmd):
-        mid, iv = cmd.p(1), cmd.p(2)
-        if not (math.isfinite(mid) and math.isfinite(iv)):
-            return M.MAV_RESULT_DENIED
-        return M.MAV_RESULT_ACCEPTED if self.p.streams.set_interval_us(int(mid), iv, self.p.t) else M.MAV_RESULT_DENIED
+        mid, iv = whole(cmd.p(1), 0, MSG_ID_MAX), cmd.p(2)
+        if mid is None or not math.isfinite(iv) or iv > INT32_MAX:
+            return M.MAV_RESULT_DENIED  # an interval GET_MESSAGE_INTERVAL could not report
+        return M.MAV_RESULT_ACCEPTED if self.p.streams.set_interval_us(mid, iv, self.p.t) else M.MAV_RESULT_DENIED
 
     def _cmd_get_interval(self, cmd):
-        mid = int(cmd.p(1)) if math.isfinite(cmd.p(1)) else -1
-        self.p.after_ack = lambda: self.p.reply(M.MAVLink_message_interval_message(mid, self.p.streams.interval_us(mid)))
+        """MESSAGE_INTERVAL follows the ACK: -1 off, 0 for a message that is not streamed."""
+        mid = whole(cmd.p(1), 0, INTERVAL_ID_MAX)
+        if mid is None:
+            return M.MAV_RESULT_DENIED
+        iv = max(-1, min(INT32_MAX, self.p.streams.interval_us(mid)))
+        self.p.after_ack = lambda: self.p.reply(M.MAVLink_message_interval_message(mid, iv))
         return M.MAV_RESULT_ACCEPTED
 
     def _cmd_get_home(self, cmd):
@@ -78,13 +90,17 @@ class VehicleCommands:
     def _cmd_set_home(self, cmd):
         if cmd.p(1) == 1:
             tr = self.p.truth()
-            self.p.home = ned_to_geodetic(self.p.origin[0], self.p.origin[1], self.p.origin[2], tr.pos_ned)
+            lat, lon, alt = ned_to_geodetic(self.p.origin[0], self.p.origin[1], self.p.origin[2], tr.pos_ned)
         else:
             lat, lon, alt = cmd.p(5), cmd.p(6), cmd.p(7)
-            if not (all(math.isfinite(v) for v in (lat, lon, alt)) and -90 <= lat <= 90
-                    and -180 <= lon <= 180 and (lat, lon) != (0, 0)):
+            if (lat, lon) == (0, 0):
                 return M.MAV_RESULT_DENIED
-            self.p.home = (float(lat), float(lon), float(alt))
+        lat, lon, alt = float(lat), float(lon), float(alt)
+        lo, hi = HOME_ALT_RANGE_M
+        if not (all(math.isfinite(v) for v in (lat, lon, alt)) and -90 <= lat <= 90
+                and -180 <= lon <= 180 and lo <= alt <= hi):
+            return M.MAV_RESULT_DENIED
+        self.p.home = (lat, lon, alt)
         self.p.event(f"Home set to {self.p.home[0]:.7f}, {self.p.home[1]:.7f}, {self.p.home[2]:.1f} m")
         self.p.send_now(M.MAVLINK_MSG_ID_HOME_POSITION)
         return M.MAV_RESULT_ACCEPTED

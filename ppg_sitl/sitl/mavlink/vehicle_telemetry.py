@@ -57,8 +57,16 @@ def u16(x: float) -> int:
     return 0 if x < 0.0 else 65534 if x > 65534.0 else int(round(x))
 
 
+def i32(x: float) -> int:
+    """A scaled value as int32, clipped (NaN -> 0; infinities clip): positions, altitudes in mm."""
+    x = float(x)
+    if x != x:
+        return 0
+    return -2147483647 if x < -2147483647.0 else 2147483647 if x > 2147483647.0 else int(round(x))
+
+
 def e7(deg: float) -> int:
-    return int(round(deg * 1e7))
+    return i32(deg * 1e7)
 
 
 class VehicleTelemetry:
@@ -146,7 +154,7 @@ class VehicleTelemetry:
 
     def home_position(self):
         h = self.p.home
-        return M.MAVLink_home_position_message(e7(h[0]), e7(h[1]), int(round(h[2] * 1000)), 0.0, 0.0, 0.0,
+        return M.MAVLink_home_position_message(e7(h[0]), e7(h[1]), i32(h[2] * 1000), 0.0, 0.0, 0.0,
                                                [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(self.p.t * 1e6))
 
     def extended_sys_state(self):
@@ -237,7 +245,7 @@ class VehicleTelemetry:
         v = tr.vel_ned.tolist()
         hdg = int(round(math.degrees(float(tr.euler_p[2])) % 360.0 * 100)) % 36000
         return M.MAVLink_global_position_int_message(
-            self._tb, e7(lat), e7(lon), int(round(alt * 1000)), int(round((alt - self.p.home[2]) * 1000)),
+            self._tb, e7(lat), e7(lon), i32(alt * 1000), i32((alt - self.p.home[2]) * 1000),
             i16(v[0] * 100), i16(v[1] * 100), i16(v[2] * 100), hdg)
 
     def vfr_hud(self, tr):
@@ -268,7 +276,7 @@ class VehicleTelemetry:
                                              65535, 0, 0, 0, 65535, 255, 0, 0)
         v = g.vel_ned
         return M.MAVLink_hil_gps_message(
-            int(g.time_usec), int(g.fix_type), e7(g.lat_deg), e7(g.lon_deg), int(round(g.alt_msl_m * 1000)),
+            int(g.time_usec), int(g.fix_type), e7(g.lat_deg), e7(g.lon_deg), i32(g.alt_msl_m * 1000),
             u16(g.eph_m * 100), u16(g.epv_m * 100), u16(g.ground_speed_m_s * 100), i16(v[0] * 100),
             i16(v[1] * 100), i16(v[2] * 100), u16((g.course_deg % 360.0) * 100), int(g.satellites), 0, 0)
 
@@ -280,7 +288,7 @@ class VehicleTelemetry:
                                                  65535, 0)
         vel = g.ground_speed_m_s
         return M.MAVLink_gps_raw_int_message(
-            int(g.time_usec), int(g.fix_type), e7(g.lat_deg), e7(g.lon_deg), int(round(g.alt_msl_m * 1000)),
+            int(g.time_usec), int(g.fix_type), e7(g.lat_deg), e7(g.lon_deg), i32(g.alt_msl_m * 1000),
             u16(g.eph_m * 100), u16(g.epv_m * 100), u16(vel * 100),
             u16((g.course_deg % 360.0) * 100) if vel > 0.1 else 65535, int(g.satellites),
             0, int(g.eph_m * 1000), int(g.epv_m * 1000), 200, 0, 0)
@@ -290,6 +298,6 @@ class VehicleTelemetry:
         q, w, v, f = tr.q_p.tolist(), tr.omega_p.tolist(), tr.vel_ned.tolist(), tr.specific_force_p.tolist()
         return M.MAVLink_hil_state_quaternion_message(
             int(self.p.t * 1e6), q, w[0], w[1], w[2], e7(lat), e7(lon),
-            int(round(alt * 1000)), i16(v[0] * 100), i16(v[1] * 100), i16(v[2] * 100),
+            i32(alt * 1000), i16(v[0] * 100), i16(v[1] * 100), i16(v[2] * 100),
             u16(tr.airspeed_m_s * 100), u16(tr.airspeed_m_s * 100),
             i16(f[0] * MG_PER_M_S2), i16(f[1] * MG_PER_M_S2), i16(f[2] * MG_PER_M_S2))
