@@ -160,3 +160,100 @@ def test_set_message_interval_that_could_not_be_reported_is_denied(vehicle, mid,
 def test_request_message_with_an_impossible_id_is_denied(vehicle, mid):
     result, _ = command(vehicle, M.MAV_CMD_REQUEST_MESSAGE, mid)
     assert result == M.MAV_RESULT_DENIED
+
+
+# --- missions ------------------------------------------------------------------------------
+def _upload_start(p, n):
+    out = arrive(p, M.MAVLink_mission_count_message(1, 1, n, 0))
+    assert out[-1].get_type() == "MISSION_REQUEST_INT" and out[-1].seq == 0
+
+
+def _wp(seq, lat=47.4, lon=8.5, z=100.0, params=(0.0, 10.0, 0.0, NAN), as_float=False,
+        frame=M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+    if as_float:
+        f = {M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: M.MAV_FRAME_GLOBAL_RELATIVE_ALT}.get(frame, frame)
+        return M.MAVLink_mission_item_message(1, 1, seq, f, 16, 0, 1, *params, lat, lon, z, 0)
+    return M.MAVLink_mission_item_int_message(1, 1, seq, frame, 16, 0, 1, *params, lat, lon, z, 0)
+
+
+BAD_ITEMS = [
+    (dict(lat=NAN, as_float=True), M.MAV_MISSION_INVALID_PARAM5_X),
+    (dict(lat=INF, as_float=True), M.MAV_MISSION_INVALID_PARAM5_X),
+    (dict(lat=HUGE, as_float=True), M.MAV_MISSION_INVALID_PARAM5_X),
+    (dict(lat=95.0, as_float=True), M.MAV_MISSION_INVALID_PARAM5_X),
+    (dict(lon=-INF, as_float=True), M.MAV_MISSION_INVALID_PARAM6_Y),
+    (dict(lon=1e30, as_float=True), M.MAV_MISSION_INVALID_PARAM6_Y),
+    (dict(lat=2**31 - 1, lon=85000000), M.MAV_MISSION_INVALID_PARAM5_X),
+    (dict(lat=474000000, lon=-2**31), M.MAV_MISSION_INVALID_PARAM6_Y),
+    (dict(lat=474000000, lon=85000000, z=NAN), M.MAV_MISSION_INVALID_PARAM7),
+    (dict(lat=474000000, lon=85000000, z=-INF), M.MAV_MISSION_INVALID_PARAM7),
+    (dict(lat=474000000, lon=85000000, params=(INF, 0, 0, 0)), M.MAV_MISSION_INVALID_PARAM1),
+    (dict(lat=474000000, lon=85000000, params=(0, 0, 0, -INF)), M.MAV_MISSION_INVALID_PARAM4),
+    (dict(lat=1e9, lon=1e9, as_float=True, frame=M.MAV_FRAME_LOCAL_NED), M.MAV_MISSION_INVALID_PARAM5_X),
+]
+
+
+@pytest.mark.parametrize("kw, err", BAD_ITEMS)
+def test_a_mission_item_no_field_can_hold_is_refused_with_its_error(vehicle, kw, err):
+    p = vehicle
+    _upload_start(p, 1)
+    arrive(p, M.MAVLink_mission_count_message(1, 1, 2, 0))
+    arrive(p, _wp(0, 474000000, 85000000))
+    out = arrive(p, _wp(1, **kw))
+    acks = [m for m in out if m.get_type() == "MISSION_ACK"]
+    assert [a.type for a in acks] == [err]
+    assert p.missions.items() == []  # the old (empty) mission stays
+    out = arrive(p, M.MAVLink_mission_request_list_message(1, 1, 0))
+    assert [m.count for m in out if m.get_type() == "MISSION_COUNT"] == [0]
+
+
+def test_float_items_are_stored_with_the_int_scaling_and_download(vehicle):
+    p = vehicle
+    _upload_start(p, 3)
+    arrive(p, _wp(0, 47.4, 8.5, as_float=True))
+    arrive(p, _wp(1, 120.0, -35.0, as_float=True, frame=M.MAV_FRAME_LOCAL_NED))
+    out = arrive(p, _wp(2, 3.0, 4.0, as_float=True, frame=M.MAV_FRAME_MISSION))
+    assert out[-1].get_type() == "MISSION_ACK" and out[-1].type == M.MAV_MISSION_ACCEPTED
+    items = p.missions.items()
+    assert abs(items[0].x - 474000000) <= 474000000 * 2.0**-23 and math.isnan(items[0].param4)
+    assert (items[1].x, items[1].y) == (1200000, -350000)
+    assert (items[2].x, items[2].y) == (3, 4)
+    for seq in range(3):
+        out = arrive(p, M.MAVLink_mission_request_int_message(1, 1, seq, 0))
+        (it,) = [m for m in out if m.get_type() == "MISSION_ITEM_INT"]
+        assert (it.x, it.y) == (items[seq].x, items[seq].y)
+        Frame(it, 1, 1).with_seq(0)
+
+
+def test_the_last_item_resent_after_a_lost_final_ack_is_acked_again(vehicle):
+    p = vehicle
+    _upload_start(p, 2)
+    arrive(p, _wp(0, 474000000, 85000000))
+    out = arrive(p, _wp(1, 474000100, 85000000))
+    assert out[-1].get_type() == "MISSION_ACK" and out[-1].type == M.MAV_MISSION_ACCEPTED
+    stored = p.missions.items()
+    # the ACK was lost: the client sends the last item again (MAVSDK) -> ACCEPTED, as PX4
+    for _ in range(2):
+        out = arrive(p, _wp(1, 474000100, 85000000))
+        assert [(m.get_type(), m.type) for m in out] == [("MISSION_ACK", M.MAV_MISSION_ACCEPTED)]
+    assert p.missions.items() == stored
+    # an item with no upload in progress that is not that duplicate is still refused
+    out = arrive(p, _wp(0, 474000000, 85000000))
+    assert [(m.get_type(), m.type) for m in out] == [("MISSION_ACK", M.MAV_MISSION_DENIED)]
+    # a new transfer forgets the old one
+    arrive(p, M.MAVLink_mission_clear_all_message(1, 1, 0))
+    out = arrive(p, _wp(1, 474000100, 85000000))
+    assert [(m.get_type(), m.type) for m in out] == [("MISSION_ACK", M.MAV_MISSION_DENIED)]
+
+
+def test_a_resent_previous_item_gets_the_request_again_and_others_are_ignored(vehicle):
+    p = vehicle
+    _upload_start(p, 3)
+    arrive(p, _wp(0, 474000000, 85000000))
+    out = arrive(p, _wp(0, 474000000, 85000000))  # our request for 1 was lost
+    assert [(m.get_type(), m.seq) for m in out] == [("MISSION_REQUEST_INT", 1)]
+    assert arrive(p, _wp(2, 474000000, 85000000)) == []  # out of order: ignored
+    arrive(p, _wp(1, 474000000, 85000000))
+    out = arrive(p, _wp(2, 474000000, 85000000))
+    assert out[-1].get_type() == "MISSION_ACK" and out[-1].type == M.MAV_MISSION_ACCEPTED
+    assert [i.seq for i in p.missions.items()] == [0, 1, 2]

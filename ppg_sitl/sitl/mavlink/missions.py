@@ -11,10 +11,19 @@ timeout, 5 tries) → MISSION_ACK after the last item.  A failed upload leaves
 the old mission in place.  Download: MISSION_REQUEST_LIST → MISSION_COUNT →
 MISSION_ITEM_INT per request (MISSION_REQUEST and MISSION_ITEM are answered
 with the _INT forms).  MISSION_CLEAR_ALL and COUNT 0 clear.
+
+Lossy links: an item with the previous sequence number (our request was lost)
+is requested again at once; other out-of-order items are ignored.  When the
+final MISSION_ACK is lost, the client resends the last item: as PX4 does
+(mavlink_mission.cpp), that duplicate after a completed upload is answered
+MISSION_ACK ACCEPTED again.  Every item is checked on arrival (:func:`check_item`):
+a NaN or infinite coordinate, or one that no int32 field holds, is answered
+with its MAV_MISSION_INVALID_PARAMn error and aborts the upload.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -58,6 +67,42 @@ class MissionStore:
             self.on_change(mission_type)
 
 
+GLOBAL_FRAMES = frozenset({M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_INT,
+                           M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+                           M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT})
+INT32_MAX = 2**31 - 1
+_PARAM_ERRORS = (M.MAV_MISSION_INVALID_PARAM1, M.MAV_MISSION_INVALID_PARAM2, M.MAV_MISSION_INVALID_PARAM3,
+                 M.MAV_MISSION_INVALID_PARAM4)
+
+
+def check_item(msg, is_float: bool) -> tuple[int | None, int, int]:
+    """(MAV_MISSION error or None, x, y as stored) for an uploaded MISSION_ITEM(_INT).
+
+    param1..4 may be NaN ("unset", QGC sends a NaN yaw) but not infinite; x and y
+    (MISSION_ITEM's floats stored with MISSION_ITEM_INT's scaling) must fit MISSION_ITEM_INT's int32 fields, and
+    in a global frame be a latitude and a longitude; z must be finite.  What is refused here
+    could not be downloaded again."""
+    for v, err in zip((msg.param1, msg.param2, msg.param3, msg.param4), _PARAM_ERRORS, strict=True):
+        if math.isinf(v):
+            return err, 0, 0
+    if is_float:  # MISSION_ITEM_INT's scaling: degrees * 1e7, local metres * 1e4, params as is
+        scale = 1e7 if msg.frame in GLOBAL_FRAMES else 1.0 if msg.frame == M.MAV_FRAME_MISSION else 1e4
+        xy = []
+        for v in (msg.x, msg.y):
+            f = v * scale
+            xy.append(int(round(f)) if math.isfinite(f) and abs(f) <= INT32_MAX else None)
+        x, y = xy
+    else:
+        x, y = int(msg.x), int(msg.y)
+    if x is None or (msg.frame in GLOBAL_FRAMES and abs(x) > 900000000):
+        return M.MAV_MISSION_INVALID_PARAM5_X, 0, 0
+    if y is None or (msg.frame in GLOBAL_FRAMES and abs(y) > 1800000000):
+        return M.MAV_MISSION_INVALID_PARAM6_Y, 0, 0
+    if not math.isfinite(msg.z):
+        return M.MAV_MISSION_INVALID_PARAM7, 0, 0
+    return None, x, y
+
+
 class MissionProtocol:
     ITEM_TIMEOUT_S = 0.5
     RETRIES = 5
@@ -68,6 +113,47 @@ class MissionProtocol:
         self.sysid = sysid
         self.compid = compid
         self._up = None  # (peer, mission_type, count, items, next_seq, deadline, tries)
+        self._done = None  # (peer, mission_type, count) of the last upload that completed
+
+    def _item(self, t, msg, typ, peer, mtype) -> None:
+        up = self._up
+        if up is None:
+            done = self._done
+            if done is not None and done[:2] == (peer, mtype) and msg.seq == done[2] - 1:
+                # the last item again after the upload completed: our final ACK was lost and the
+                # client resends that item (MAVSDK, QGC); as PX4 does, ACK the stored mission again
+                self._ack(peer, mtype, M.MAV_MISSION_ACCEPTED)
+            else:
+                self._ack(peer, mtype, M.MAV_MISSION_DENIED)  # no upload in progress
+            return
+        upeer, utype, count, items, seq, _, _ = up
+        if utype != mtype:
+            self._ack(peer, mtype, M.MAV_MISSION_DENIED)
+            return
+        if msg.seq != seq:
+            if msg.seq == seq - 1:
+                self._request(t)  # our request for the next one was lost: ask again at once
+            return  # any other sequence number is ignored (as PX4 does); the timeout re-requests
+        err, x, y = check_item(msg, typ == "MISSION_ITEM")
+        if err is None:
+            sup = self.store.supported_commands
+            if mtype == 0 and sup is not None and msg.command not in sup:
+                err = M.MAV_MISSION_UNSUPPORTED
+        if err is not None:
+            self._ack(peer, mtype, err)
+            self._up = None
+            return
+        items = items + [MissionItem(seq, msg.frame, msg.command, msg.current, msg.autocontinue,
+                                     float(msg.param1), float(msg.param2), float(msg.param3),
+                                     float(msg.param4), x, y, float(msg.z), mtype)]
+        if len(items) == count:
+            self.store.replace(mtype, items)
+            self._up = None
+            self._done = (upeer, mtype, count)
+            self._ack(upeer, mtype, M.MAV_MISSION_ACCEPTED)
+        else:
+            self._up = (upeer, mtype, count, items, seq + 1, 0.0, 0)
+            self._request(t)
 
     def _ack(self, peer, mtype, result):
         self.send(M.MAVLink_mission_ack_message(peer[0], peer[1], result, mtype))
@@ -87,6 +173,7 @@ class MissionProtocol:
                 self._ack(peer, mtype, M.MAV_MISSION_UNSUPPORTED)
                 return True
             n = int(msg.count)
+            self._done = None
             if n == 0:
                 self.store.replace(mtype, [])
                 self._up = None
@@ -99,39 +186,7 @@ class MissionProtocol:
             self._request(t)
             return True
         if typ in ("MISSION_ITEM_INT", "MISSION_ITEM"):
-            up = self._up
-            if up is None or up[1] != mtype:
-                self._ack(peer, mtype, M.MAV_MISSION_DENIED)
-                return True
-            upeer, _, count, items, seq, _, _ = up
-            if msg.seq != seq:
-                if msg.seq < seq:
-                    return True  # a duplicate of one we already have
-                self._ack(peer, mtype, M.MAV_MISSION_INVALID_SEQUENCE)
-                return True
-            if typ == "MISSION_ITEM_INT":
-                x, y = int(msg.x), int(msg.y)
-            else:
-                x, y = int(round(msg.x * 1e7)), int(round(msg.y * 1e7))
-            vals = (msg.param1, msg.param2, msg.param3, msg.param4, msg.z)
-            if any(v != v for v in (msg.z,)):  # NaN altitude is never valid
-                self._ack(peer, mtype, M.MAV_MISSION_INVALID_PARAM7)
-                self._up = None
-                return True
-            sup = self.store.supported_commands
-            if mtype == 0 and sup is not None and msg.command not in sup:
-                self._ack(peer, mtype, M.MAV_MISSION_UNSUPPORTED)
-                self._up = None
-                return True
-            items = items + [MissionItem(seq, msg.frame, msg.command, msg.current, msg.autocontinue,
-                                         *vals[:4], x, y, float(vals[4]), mtype)]
-            if len(items) == count:
-                self.store.replace(mtype, items)
-                self._up = None
-                self._ack(upeer, mtype, M.MAV_MISSION_ACCEPTED)
-            else:
-                self._up = (upeer, mtype, count, items, seq + 1, 0.0, 0)
-                self._request(t)
+            self._item(t, msg, typ, peer, mtype)
             return True
         if typ == "MISSION_REQUEST_LIST":
             self.send(M.MAVLink_mission_count_message(peer[0], peer[1], len(self.store.items(mtype)),
@@ -149,6 +204,7 @@ class MissionProtocol:
                 it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, mtype))
             return True
         if typ == "MISSION_CLEAR_ALL":
+            self._done = None
             if mtype == M.MAV_MISSION_TYPE_ALL:
                 for k in (0, 1, 2):
                     self.store.replace(k, [])
