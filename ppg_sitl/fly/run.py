@@ -1,0 +1,342 @@
+"""``fly``: start a vehicle, upload a mission as a GCS would, arm, AUTO, fly it, report.
+
+Reentrant and without global state: every call binds its own free UDP port on
+127.0.0.1 (the vehicle sends there and nowhere else: no 14550, no API port),
+starts its own vehicle process in its own process group and log directory, and
+kills that group whatever happens (normal end, exception, KeyboardInterrupt,
+interpreter exit via atexit, and on Linux the parent's death via
+PR_SET_PDEATHSIG).  The vehicle is also started with ``--duration`` a little
+beyond the flight's simulated time limit, so it stops by itself in any case.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import glob
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from ppg_sitl.fly.gcs import GcsLink, LinkError
+from ppg_sitl.fly.missionfile import (
+    WIND_PARAMS,
+    Item,
+    Mission,
+    MissionFileError,
+    load_mission,
+)
+from ppg_sitl.fly.record import Recorder
+from ppg_sitl.fly.report import Report, build_report
+from ppg_sitl.sitl.mavlink.dialect import mavlink as M
+
+PX4_MAIN_AUTO, PX4_AUTO_MISSION = 4, 4
+STARTUP_WALL_S = 180.0  #: a cold numba cache takes ~25-60 s to the first packet on a loaded machine
+EARTH_R = 6378137.0
+
+
+class FlyError(RuntimeError):
+    """fly could not run the flight (vehicle did not start, upload refused...)."""
+
+
+def _pdeathsig():  # pragma: no cover - runs in the child between fork and exec
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except Exception:  # noqa: BLE001
+        pass
+
+
+class VehicleRun:
+    """A ``ppg-sitl run`` subprocess in its own process group; ``stop()`` is idempotent."""
+
+    def __init__(self, args: list[str], log_path: Path, cwd: str | None = None):
+        self.log = open(log_path, "w")  # noqa: SIM115 - closed in stop()
+        self.cmd = [sys.executable, "-m", "ppg_sitl.cli", "run", *args]
+        kw = {}
+        if sys.platform.startswith("linux"):
+            kw["preexec_fn"] = _pdeathsig
+        env = dict(os.environ)
+        env.setdefault("MAVLINK20", "1")
+        self.proc = subprocess.Popen(self.cmd, stdout=self.log, stderr=subprocess.STDOUT, cwd=cwd,
+                                     env=env, start_new_session=True, **kw)
+        self._stopped = False
+        atexit.register(self.stop)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, timeout: float = 10.0) -> int | None:
+        if self._stopped:
+            return self.proc.returncode
+        self._stopped = True
+        with contextlib.suppress(Exception):
+            atexit.unregister(self.stop)
+        try:
+            if self.proc.poll() is None:
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.killpg(self.proc.pid, signal.SIGTERM)
+                try:
+                    self.proc.wait(timeout)
+                except subprocess.TimeoutExpired:
+                    with contextlib.suppress(ProcessLookupError, PermissionError):
+                        os.killpg(self.proc.pid, signal.SIGKILL)
+                    self.proc.wait(5.0)
+        finally:
+            with contextlib.suppress(Exception):
+                self.log.close()
+        return self.proc.returncode
+
+
+def offset_deg(lat: float, lon: float, north_m: float, east_m: float) -> tuple[float, float]:
+    dlat = math.degrees(north_m / EARTH_R)
+    dlon = math.degrees(east_m / (EARTH_R * math.cos(math.radians(lat))))
+    return lat + dlat, lon + dlon
+
+
+def _has_run_option(name: str) -> bool:
+    """Does this ``ppg-sitl run`` know ``name`` (e.g. --disarmed, added by the autopilot work)?"""
+    import argparse
+
+    try:
+        from ppg_sitl.sitl.cli_run import configure_parser
+
+        p = configure_parser(argparse.ArgumentParser())
+    except Exception:  # noqa: BLE001
+        return False
+    return any(name in a.option_strings for a in p._actions)
+
+
+def estimate_timeout_s(mission: Mission, speed_m_s: float = 8.0) -> float:
+    """Simulated-time limit: three times the path length at cruise speed, plus loiters, + 120 s."""
+    if mission.scenario is not None:
+        return mission.scenario["settle_s"] + mission.scenario["duration_s"] + 30.0
+    pts = [(it.lat_deg, it.lon_deg) for it in mission.nav_items() if it.has_position]
+    length = 0.0
+    for (a, b), (c, d) in zip(pts, pts[1:]):
+        n = math.radians(c - a) * EARTH_R
+        e = math.radians(d - b) * EARTH_R * math.cos(math.radians(a))
+        length += math.hypot(n, e)
+    extra = 0.0
+    for it in mission.items:
+        if it.command == M.MAV_CMD_NAV_LOITER_TIME:
+            extra += max(0.0, it.param1)
+        elif it.command == M.MAV_CMD_NAV_LOITER_TURNS:
+            extra += max(0.0, it.param1) * 2 * math.pi * max(abs(it.param3), 30.0) / speed_m_s
+        elif it.command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            extra += 600.0
+    return 3.0 * length / speed_m_s + extra + 120.0 + mission.linger_s
+
+
+def scenario_items(sc: dict, lat: float, lon: float, alt_msl: float, heading_deg: float) -> list[Item]:
+    """The step scenario as a mission: DO_CHANGE_SPEED to the forward speed, then a far waypoint
+    on the new heading at the new altitude (absolute frame), so that the altitude, speed and
+    heading loops see the paper's three steps at once when AUTO starts."""
+    hdg = math.radians(heading_deg + sc["heading_change_deg"])
+    leg = sc["leg_m"]
+    wlat, wlon = offset_deg(lat, lon, leg * math.cos(hdg), leg * math.sin(hdg))
+    return [
+        Item(seq=0, frame=M.MAV_FRAME_MISSION, command=M.MAV_CMD_DO_CHANGE_SPEED,
+             param1=0.0, param2=sc["forward_speed_m_s"], param3=-1.0),
+        Item(seq=1, frame=M.MAV_FRAME_GLOBAL, command=M.MAV_CMD_NAV_WAYPOINT,
+             lat_deg=wlat, lon_deg=wlon, alt_m=alt_msl + sc["alt_change_m"]),
+    ]
+
+
+def fly(mission, *, speedup: float = math.inf, params: dict | None = None, seed: int = 0,
+        report_dir=None, timeout_s: float | None = None, vehicle: str | None = None,
+        wind: dict | None = None, autopilot: bool = True, truth_log: bool | None = None,
+        wall_timeout_s: float | None = None, plots: bool = True,
+        progress: Callable[[str], None] | None = None, extra_args: list[str] | None = None) -> Report:
+    """Fly ``mission`` (a path to a .plan / .waypoints / .yaml file, or a Mission) and return the
+    Report (also written to ``report_dir``/report.json with PNG plots when given).
+
+    ``timeout_s`` is simulated time (default: from the mission's length); ``wall_timeout_s``
+    bounds the wall clock after the vehicle is up (default: the simulated limit, plus 60 s).
+    ``wind``: speed_m_s, from_deg, turbulence_m_s, vertical_m_s (overrides the file's).
+    ``autopilot=False`` flies with ``--no-autopilot`` (plumbing only: nothing arms or flies).
+    """
+    m = mission if isinstance(mission, Mission) else load_mission(mission)
+    sim_limit = float(timeout_s) if timeout_s is not None else (
+        m.timeout_s if m.timeout_s is not None else estimate_timeout_s(m))
+    if not sim_limit > 0:
+        raise FlyError(f"timeout {sim_limit} must be > 0")
+    wall_limit = wall_timeout_s if wall_timeout_s is not None else (
+        sim_limit / min(speedup, 1.0) + 60.0 if math.isfinite(speedup) else sim_limit + 60.0)
+    want_truth = m.scenario is not None if truth_log is None else truth_log
+
+    tmp = None
+    if report_dir is None:
+        tmp = tempfile.TemporaryDirectory(prefix="ppg-fly-")
+        work = Path(tmp.name)
+    else:
+        work = Path(report_dir)
+        work.mkdir(parents=True, exist_ok=True)
+
+    allp: dict[str, float] = dict(m.params)
+    w = dict(m.wind)
+    w.update(wind or {})
+    for k, v in w.items():
+        allp[WIND_PARAMS[k]] = float(v)
+    allp.update({str(k).upper(): float(v) for k, v in (params or {}).items()})
+
+    rec = Recorder(m)
+    link = GcsLink(sysid=1, on_message=rec.on_message)
+    args = ["--gcs-port", str(link.port), "--api-port", "0", "--instance", "0",
+            "--speedup", "max" if not math.isfinite(speedup) else f"{speedup:g}",
+            "--seed", str(int(seed)), "--log-dir", str(work),
+            "--duration", f"{sim_limit + 60.0:.3f}"]
+    veh = vehicle or m.vehicle
+    if veh:
+        args += ["--vehicle", str(veh)]
+    if m.home is not None or m.start_heading_deg is not None:
+        from ppg_sitl.sitl.process import DEFAULT_HOME
+
+        h = m.home if m.home is not None else DEFAULT_HOME[:3]
+        hdg = m.start_heading_deg if m.start_heading_deg is not None else DEFAULT_HOME[3]
+        if m.fmt == "wpl" and m.home is not None:  # WPL home altitude is MSL of the home point
+            pass
+        args += ["--home", f"{h[0]:.8f},{h[1]:.8f},{h[2]:.3f},{hdg:.3f}"]
+    if m.start_agl_m is not None:
+        args += ["--start-agl", f"{m.start_agl_m:g}"]
+    if m.disarmed_start and _has_run_option("--disarmed"):
+        args.append("--disarmed")
+    if want_truth:
+        args.append("--truth-log")
+    if not autopilot:
+        args.append("--no-autopilot")
+    for k, v in allp.items():
+        args += ["--param", f"{k}={v:.9g}"]
+    args += list(extra_args or [])
+
+    wall0 = time.monotonic()
+    run = None
+    say = progress or (lambda s: None)
+    try:
+        run = VehicleRun(args, work / "vehicle.log")
+        _fly_loop(m, run, link, rec, sim_limit, wall_limit, say)
+    finally:
+        if run is not None:
+            rc = run.stop()
+            rec.vehicle_exit = rc
+        link.close()
+    rec.wall_time_s = time.monotonic() - wall0
+    rec.link_counts = {"received": link.received, "decoded": link.decoded, "bad": link.bad}
+    truth = None
+    if want_truth:
+        found = sorted(glob.glob(str(work / "*-truth.csv")))
+        truth = found[-1] if found else None
+    report = build_report(m, rec, truth_csv=truth, speedup=speedup, seed=seed, params=allp)
+    if report_dir is not None:
+        report.write(work, plots=plots)
+    if tmp is not None:
+        tmp.cleanup()
+    return report
+
+
+def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_limit: float,
+              wall_limit: float, say: Callable[[str], None]) -> None:
+    t_up = time.monotonic() + STARTUP_WALL_S
+
+    def check_alive():
+        if not run.alive():
+            raise FlyError(f"vehicle exited with code {run.proc.returncode} "
+                           f"(see {run.log.name})")
+
+    # 1. the vehicle's first packets (and a HIL_STATE_QUATERNION: where it is)
+    while rec.last is None:
+        check_alive()
+        if time.monotonic() > t_up:
+            raise FlyError(f"no telemetry from the vehicle in {STARTUP_WALL_S:.0f} s")
+        link.pump(0.2)
+    link.heartbeat()
+    link.command_long(M.MAV_CMD_GET_HOME_POSITION, timeout=1.0, tries=2)
+    wall_end = time.monotonic() + wall_limit
+    items = m.items
+    if m.scenario is not None:
+        sc = m.scenario
+        t_go = rec.t + sc["settle_s"]
+        while rec.t < t_go:
+            check_alive()
+            link.pump(0.05)
+            link.heartbeat()
+        lat, lon, alt, _, _, _, yaw = rec.last[1:8]
+        items = scenario_items(sc, lat, lon, alt, math.degrees(yaw))
+        rec.set_items(items, scenario_t0=None)
+    else:
+        rec.set_items(items)
+
+    # 2. upload (a refused upload is an error: the mission was not flown)
+    try:
+        res = link.upload_mission(items, idle=check_alive)
+    except LinkError as exc:
+        raise FlyError(str(exc)) from None
+    if res != M.MAV_MISSION_ACCEPTED:
+        name = M.enums["MAV_MISSION_RESULT"].get(res)
+        raise FlyError(f"mission upload refused: {name.name if name else res} "
+                       f"({'; '.join(link.statustexts[-3:])})")
+    rec.uploaded_t = rec.t
+    say(f"uploaded {len(items)} items at t={rec.t:.1f} s")
+
+    # 3. arm, then AUTO (DO_SET_MODE in PX4's layout; MISSION_START if refused)
+    ack = link.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, idle=check_alive)
+    rec.arm_result = None if ack is None else int(ack.result)
+    ack = link.command_long(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                            PX4_MAIN_AUTO, PX4_AUTO_MISSION, idle=check_alive)
+    if ack is None or ack.result != M.MAV_RESULT_ACCEPTED:
+        ack = link.command_long(M.MAV_CMD_MISSION_START, 0, 0, idle=check_alive)
+    rec.auto_result = None if ack is None else int(ack.result)
+    rec.auto_t = rec.t
+    if m.scenario is not None:
+        rec.scenario_t0 = rec.t
+    say(f"arm {_result_name(rec.arm_result)}, auto {_result_name(rec.auto_result)} at t={rec.t:.1f} s")
+
+    # 4. fly
+    next_say = 0.0
+    done_t = None
+    while True:
+        now = time.monotonic()
+        link.pump(0.05)
+        link.heartbeat(now)
+        if now >= next_say:
+            next_say = now + 0.5
+            say(rec.progress_line())
+        if not run.alive():
+            rec.end_reason = f"vehicle exited ({run.proc.returncode})"
+            break
+        if rec.failed_text:
+            rec.end_reason = rec.failed_text
+            break
+        if done_t is None and rec.is_complete():
+            done_t = rec.t
+        if done_t is not None and rec.t >= done_t + m.linger_s:
+            rec.completed = True
+            rec.end_reason = "mission complete"
+            break
+        if rec.t - (rec.auto_t or 0.0) > sim_limit:
+            rec.end_reason = f"timeout: {sim_limit:.0f} s simulated"
+            break
+        if now > wall_end:
+            rec.end_reason = f"timeout: {wall_limit:.0f} s wall"
+            break
+        if rec.landed and done_t is None:
+            rec.end_reason = "landed before the mission completed"
+            break
+    say(rec.progress_line() + f"  -> {rec.end_reason}")
+
+
+def _result_name(r) -> str:
+    if r is None:
+        return "no answer"
+    e = M.enums["MAV_RESULT"].get(r)
+    return e.name.replace("MAV_RESULT_", "") if e else str(r)
+
+
+__all__ = ["fly", "FlyError", "MissionFileError", "Report"]
