@@ -264,6 +264,10 @@ def build_parser() -> argparse.ArgumentParser:
     except ImportError:  # pragma: no cover - the run verb is optional while it is being built
         pass
 
+    from ppg_sitl.fly.cli import add_fly_parser
+
+    add_fly_parser(sub)
+
     t = sub.add_parser("trim", help="steady glide (default), level flight (--airspeed) or turn (--delta-r)")
     t.add_argument("--vehicle", default="default")
     t.add_argument("--airspeed", type=_finite(positive=True), help="powered level flight at this airspeed, m/s")
