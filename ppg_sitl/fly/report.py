@@ -340,7 +340,9 @@ def _scenario_metrics(rep: Report, m: Mission, rec: Recorder, truth_csv) -> None
         and rep.speed_error_after_30s_m_s <= 0.2,
     }
     rep.series["truth"] = {"t": t - t0, "alt": alt - alt0, "u_c": u_c, "yaw": yaw,
-                           "thrust": tr["thrust_N"], "dl": tr["delta_left"], "dr": tr["delta_right"]}
+                           "thrust": tr["thrust_N"], "dl": tr["delta_left"], "dr": tr["delta_right"],
+                           "u_ref": sc["forward_speed_m_s"], "hdg_ref": target_hdg,
+                           "alt_ref": sc["alt_change_m"], "thrust_ref": rep.trim_thrust_N}
 
 
 # ----------------------------------------------------------------------- plots
@@ -388,17 +390,21 @@ def plot_report(rep: Report, d: Path) -> list[Path]:
     if tr is not None:  # the step scenario: time from the step, paper-style panels
         tt = tr["t"]
         axs[0].plot(tt, tr["alt"], label="altitude change")
-        axs[0].axhline(0.0, color="k", lw=0.6, ls="--")
+        axs[0].axhline(tr["alt_ref"], color="k", lw=0.6, ls="--", label="reference")
         axs[0].set_ylabel("altitude change, m")
         axs[1].plot(tt, tr["u_c"], label="forward speed u_c")
+        axs[1].axhline(tr["u_ref"], color="k", lw=0.6, ls="--", label="reference")
         axs[1].set_ylabel("u_c, m/s")
         axs[2].plot(tt, tr["yaw"] % 360.0, label="heading")
+        axs[2].axhline(tr["hdg_ref"], color="k", lw=0.6, ls="--", label="reference")
         axs[2].set_ylabel("heading, deg")
         axs[3].plot(tt, tr["dl"], label="brake left")
         axs[3].plot(tt, tr["dr"], label="brake right")
         ax2 = axs[3].twinx()
         ax2.plot(tt, tr["thrust"], color="tab:red", lw=0.8, label="thrust")
-        ax2.set_ylabel("thrust, N", color="tab:red")
+        if tr["thrust_ref"]:
+            ax2.axhline(tr["thrust_ref"], color="tab:red", lw=0.6, ls="--")
+        ax2.set_ylabel("thrust, N (dashed: trim)", color="tab:red")
         axs[3].set_xlabel("time from the step, s")
     else:
         t = s["t"]
