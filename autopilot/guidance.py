@@ -1,0 +1,281 @@
+"""Lateral and vertical guidance: tracks, loiter circles, the glide landing.
+
+Path following is an L1 law (after Park, Deyst & How 2004): the vehicle aims
+at the point of the track L1 ahead of it, L1 = period * damping * V_g / pi;
+the course wanted is the bearing of that point, and the heading loop turns the
+vehicle at a rate proportional to the bearing error eta (to first order the
+L1 lateral acceleration 2 V_g^2 sin(eta) / L1).  Far off the track (more than
+L1) it heads for the track square on.  The controller holds a heading, so the
+course wanted is turned into a heading by the wind triangle (crab): with
+airspeed V_a and the wind W, heading = course - asin(W_cross / V_a), W_cross
+the wind component to the right of the course.  Loiter circles: a vector
+field, the tangent plus atan(radial error / (L1 / 2)) inwards, and a
+course-rate feed-forward V_g / R.
+
+Wind near or above the airspeed: when the air cannot carry the vehicle along
+the course (|W_cross| >= V_a, or the ground speed along the course would be
+<= WIND_MIN_GS), guidance holds the nose into the wind (the least drift),
+and :attr:`Guidance.wind_warning` says so (the autopilot sends it as a
+STATUSTEXT).
+
+Landing (NAV_LAND, LAND mode): a powered-off glide into the wind.  Phases:
+``descend`` (a loiter over the landing point down to LAND_APP_ALT above the
+ground; the motor works only to hold that height), ``downwind`` (out to a
+point LAND_FINAL_M beyond the glide distance downwind of the target, at
+that height), ``final`` (the track from there through the target, into the
+wind; the motor is cut when the distance left equals the glide distance,
+height * ground speed / LAND_SINK), ``flare``/``landed``.  The touchdown
+point against the target is reported by the autopilot.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from autopilot.control import Setpoint, wrap_pi
+from autopilot.mission import Target
+
+TWO_PI = 2.0 * math.pi
+LOITER_KI = 0.05  #: 1/s: the radial-error integral builds up in ~20 s
+
+
+@dataclass
+class GuidanceParams:
+    cruise_speed_m_s: float = 8.0  #: forward speed held in the automatic modes
+    l1_period_s: float = 20.0
+    l1_damping: float = 0.75
+    wind_min_gs_m_s: float = 1.0  #: below this ground speed along the course: hold into the wind
+    wind_warn_ratio: float = 0.8  #: warn when wind / airspeed exceeds this
+    land_app_alt_m: float = 30.0  #: height of the final approach above the ground
+    land_sink_m_s: float = 1.9  #: motor-off sink rate for the glide computation
+    land_final_m: float = 150.0  #: straight final before the motor cut
+    land_speed_m_s: float = 0.0  #: forward speed on the glide (0 = cruise speed)
+
+
+@dataclass
+class GuidanceStatus:
+    """What NAV_CONTROLLER_OUTPUT and the reports show."""
+
+    course_sp_rad: float = 0.0
+    heading_sp_rad: float = 0.0
+    target_bearing_rad: float = 0.0
+    wp_dist_m: float = 0.0
+    xtrack_m: float = 0.0
+    alt_error_m: float = 0.0
+    crab_rad: float = 0.0
+
+
+def course_to_heading(course: float, airspeed: float, wind_n: float, wind_e: float,
+                      min_gs: float) -> tuple[float, bool]:
+    """Heading that makes good ``course`` in the wind; (heading, feasible).
+
+    Not feasible (wind too strong across or against the course): the heading
+    into the wind (nose to where the wind comes from)."""
+    va = max(airspeed, 0.1)
+    c, s = math.cos(course), math.sin(course)
+    w_cross = -wind_n * s + wind_e * c  # to the right of the course
+    w_along = wind_n * c + wind_e * s
+    r = w_cross / va
+    if abs(r) < 1.0:
+        crab = -math.asin(r)
+        gs = va * math.cos(crab) + w_along
+        if gs >= min_gs:
+            return wrap_pi(course + crab), True
+    return math.atan2(-wind_e, -wind_n), False
+
+
+class Guidance:
+    def __init__(self, params: GuidanceParams | None = None):
+        self.p = params if params is not None else GuidanceParams()
+        self.status = GuidanceStatus()
+        self.dt_s = 0.02  #: update interval (the autopilot sets it)
+        self.wind_warning = ""  #: non-empty while the wind is near/above the airspeed
+        self.speed_m_s: float | None = None  #: DO_CHANGE_SPEED override (None: cruise speed)
+        self.land_phase = ""
+        self.land_target: Target | None = None
+        self._land_key = None
+        self._final_start = (0.0, 0.0)
+        self._final_dir = (1.0, 0.0)
+        self._motor_cut = False
+        self._loiter_i = 0.0  #: integral of the loiter radial error (removes a steady offset)
+        self._loiter_key = None
+
+    def reset_land(self) -> None:
+        self.land_phase = ""
+        self._land_key = None
+        self._motor_cut = False
+
+    # ------------------------------------------------------------------ helpers
+    def _l1(self, vg: float) -> float:
+        return max(15.0, self.p.l1_period_s * self.p.l1_damping * max(vg, 3.0) / math.pi)
+
+    def speed_sp(self) -> float:
+        return self.speed_m_s if self.speed_m_s is not None else self.p.cruise_speed_m_s
+
+    def _ground_vel(self, nav, va: float) -> tuple[float, float, float]:
+        vn, ve = float(nav.vel_ned_m_s[0]), float(nav.vel_ned_m_s[1])
+        vg = math.hypot(vn, ve)
+        if vg < 1.0:  # too slow for a course: use the heading
+            vn, ve = va * math.cos(nav.yaw), va * math.sin(nav.yaw)
+            vg = max(vg, 1.0)
+        return vn, ve, vg
+
+    # ------------------------------------------------------------------ laws
+    def track(self, pos, vel, vg, a, b) -> tuple[float, float, float]:
+        """L1 on the line a->b: (course wanted, cross-track error m (right +), distance to b)."""
+        tn, te = b[0] - a[0], b[1] - a[1]
+        L = math.hypot(tn, te)
+        dn, de = b[0] - pos[0], b[1] - pos[1]
+        dist_b = math.hypot(dn, de)
+        if L < 1.0:
+            return math.atan2(de, dn), 0.0, dist_b
+        un, ue = tn / L, te / L
+        rn, re = pos[0] - a[0], pos[1] - a[1]
+        xt = -rn * ue + re * un  # right of the track positive
+        along = rn * un + re * ue
+        l1 = self._l1(vg)
+        if abs(xt) >= l1:  # far off: head for the track at 90 degrees... plus progress
+            aim_along = along
+        else:
+            aim_along = along + math.sqrt(l1 * l1 - xt * xt)
+        if along + 0.0 > L:  # past b: aim at b itself
+            aim_n, aim_e = b
+        else:
+            aim_n, aim_e = a[0] + un * aim_along, a[1] + ue * aim_along
+        return self._l1_course(pos, vel, vg, (aim_n, aim_e), l1), xt, dist_b
+
+    @staticmethod
+    def _l1_course(pos, vel, vg, aim, l1) -> float:
+        """Course wanted: the bearing of the L1 point.  The heading loop turns the vehicle at a
+        rate proportional to the bearing error eta, which is the L1 law's lateral acceleration
+        2 V_g^2 sin(eta) / L1 to first order, with the loop gain in place of the factor 2."""
+        return math.atan2(aim[1] - pos[1], aim[0] - pos[0])
+
+    def loiter(self, pos, vel, vg, c, r, direction) -> tuple[float, float, float]:
+        """L1 on a circle: (course wanted, radial error m (outside +), course-rate ff)."""
+        dn, de = pos[0] - c[0], pos[1] - c[1]
+        d = math.hypot(dn, de)
+        l1 = self._l1(vg)
+        err = d - r
+        ff = direction * vg / max(r, 1.0)
+        if d < 1e-3:
+            return math.atan2(vel[1], vel[0]), err, ff
+        g = math.atan2(de, dn)  # bearing centre -> vehicle
+        tangent = g + direction * math.pi / 2
+        # vector field on the circle: tangent plus an inward/outward correction that grows with the
+        # radial error on the L1 scale (90 degrees inward when far outside)
+        key = (c[0], c[1], r, direction)
+        if key != self._loiter_key:
+            self._loiter_key, self._loiter_i = key, 0.0
+        if abs(err) < 0.5 * l1:
+            self._loiter_i = max(-0.3 * r, min(0.3 * r, self._loiter_i + err * LOITER_KI * self.dt_s))
+        corr = math.atan2(err + self._loiter_i, 0.5 * l1)
+        course = wrap_pi(tangent + direction * corr)
+        if d > r + 2 * l1:
+            ff = 0.0
+        return course, err, ff
+
+    # ------------------------------------------------------------------ update
+    def update(self, nav, target: Target, pos_ne: tuple[float, float]) -> Setpoint:
+        """The setpoint for ``target``; ``pos_ne`` is the vehicle in the target's frame."""
+        va = nav.airspeed_m_s if nav.airspeed_m_s > 1.0 else self.p.cruise_speed_m_s
+        wn, we = float(nav.wind_ned_m_s[0]), float(nav.wind_ned_m_s[1])
+        vn, ve, vg = self._ground_vel(nav, va)
+        vel = (vn, ve)
+        st = self.status
+        ff = 0.0
+        alt_sp = target.alt_msl_m
+        throttle = True
+        speed = self.speed_sp()
+        if target.kind == "land":
+            return self._land(nav, target, pos_ne, vel, vg, va, wn, we)
+        if target.kind == "loiter":
+            course, err, ff = self.loiter(pos_ne, vel, vg, (target.n, target.e), target.radius_m,
+                                          target.direction)
+            st.xtrack_m = err
+            st.wp_dist_m = math.hypot(pos_ne[0] - target.n, pos_ne[1] - target.e)
+        else:
+            a = target.prev if target.prev is not None else pos_ne
+            if target.prev is None:
+                course = math.atan2(target.e - pos_ne[1], target.n - pos_ne[0])
+                xt, dist = 0.0, math.hypot(target.e - pos_ne[1], target.n - pos_ne[0])
+            else:
+                course, xt, dist = self.track(pos_ne, vel, vg, a, (target.n, target.e))
+            st.xtrack_m = xt
+            st.wp_dist_m = dist
+        st.target_bearing_rad = math.atan2(target.e - pos_ne[1], target.n - pos_ne[0])
+        st.alt_error_m = alt_sp - nav.alt_msl_m
+        return self._finish(course, ff, alt_sp, speed, throttle, va, wn, we)
+
+    def _finish(self, course, ff, alt_sp, speed, throttle, va, wn, we) -> Setpoint:
+        st = self.status
+        heading, ok = course_to_heading(course, va, wn, we, self.p.wind_min_gs_m_s)
+        w = math.hypot(wn, we)
+        if not ok:
+            self.wind_warning = (f"Wind {w:.1f} m/s at airspeed {va:.1f} m/s: cannot make good the "
+                                 f"course, holding into the wind")
+            ff = 0.0
+        elif w > self.p.wind_warn_ratio * va:
+            self.wind_warning = f"Wind {w:.1f} m/s near the airspeed {va:.1f} m/s"
+        else:
+            self.wind_warning = ""
+        st.course_sp_rad = course
+        st.heading_sp_rad = heading
+        st.crab_rad = wrap_pi(heading - course)
+        return Setpoint(alt_sp, speed, heading, throttle, ff)
+
+    # ------------------------------------------------------------------ landing
+    def _land(self, nav, tg: Target, pos, vel, vg, va, wn, we) -> Setpoint:
+        p = self.p
+        st = self.status
+        key = (tg.n, tg.e, tg.alt_msl_m)
+        if key != self._land_key:
+            self._land_key = key
+            self.land_target = tg
+            self.land_phase = "descend"
+            self._motor_cut = False
+        ground = tg.alt_msl_m
+        h = nav.alt_msl_m - ground
+        app_alt = ground + p.land_app_alt_m
+        speed = p.land_speed_m_s if p.land_speed_m_s > 0 else self.speed_sp()
+        w = math.hypot(wn, we)
+        # into the wind: the final course points to where the wind comes from
+        if w > 0.5:
+            fdir = (-wn / w, -we / w)
+        else:
+            fdir = self._final_dir
+        gs_final = max(0.5, va - w)
+        glide = max(h, 0.0) * gs_final / p.land_sink_m_s
+        st.wp_dist_m = math.hypot(tg.n - pos[0], tg.e - pos[1])
+        st.target_bearing_rad = math.atan2(tg.e - pos[1], tg.n - pos[0])
+        st.alt_error_m = app_alt - nav.alt_msl_m
+        phase = self.land_phase
+        if phase == "descend":
+            self._final_dir = fdir
+            course, err, ff = self.loiter(pos, vel, vg, (tg.n, tg.e), tg.radius_m, tg.direction)
+            st.xtrack_m = err
+            if h < p.land_app_alt_m + 5.0:
+                self.land_phase = "downwind"
+                dist = p.land_app_alt_m * gs_final / p.land_sink_m_s + p.land_final_m
+                self._final_start = (tg.n - fdir[0] * dist, tg.e - fdir[1] * dist)
+            return self._finish(course, ff, app_alt, speed, True, va, wn, we)
+        if phase == "downwind":
+            s = self._final_start
+            course = math.atan2(s[1] - pos[1], s[0] - pos[0])
+            st.xtrack_m = 0.0
+            if math.hypot(s[0] - pos[0], s[1] - pos[1]) < 30.0:
+                self.land_phase = "final"
+            return self._finish(course, 0.0, app_alt, speed, True, va, wn, we)
+        # final: the track from the final start through the target, into the (initial) wind
+        s = self._final_start
+        fd = self._final_dir
+        far = (tg.n + fd[0] * 500.0, tg.e + fd[1] * 500.0)  # keep tracking beyond the target
+        course, xt, _ = self.track(pos, vel, vg, s, far)
+        st.xtrack_m = xt
+        along_left = (tg.n - pos[0]) * fd[0] + (tg.e - pos[1]) * fd[1]
+        if not self._motor_cut and along_left <= glide:
+            self._motor_cut = True
+        if self._motor_cut:
+            self.land_phase = "glide"
+        return self._finish(course, 0.0, app_alt, speed, not self._motor_cut, va, wn, we)
