@@ -87,6 +87,7 @@ class SitlConfig:
     signing_key: bytes | None = None  #: MAVLink 2 signing key (32 bytes)
     signing_allow_unsigned: bool = False  #: with a key, still accept unsigned packets
     params: dict = field(default_factory=dict)  #: parameter values set at start (name -> value)
+    start_disarmed: bool = False  #: the autopilot starts disarmed (motor off) instead of armed
 
     @property
     def sysid(self) -> int:
@@ -439,8 +440,8 @@ class VehicleProcess:
             inbox = list(self.inbox)
             self.inbox.clear()
             cmd = ap.update(t, imu, self.gps_sample, inbox)
+            self._ap_cmd = cmd  # None: the autopilot passes the RC / servo inputs through (MANUAL)
             if cmd is not None:
-                self._ap_cmd = cmd
                 return cmd
         if self._ap_cmd is not None:
             return self._ap_cmd

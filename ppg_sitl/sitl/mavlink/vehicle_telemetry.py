@@ -86,6 +86,7 @@ class VehicleTelemetry:
             M.MAVLINK_MSG_ID_RC_CHANNELS: self.rc_channels,
             M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self.servo_output_raw,
             M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: self.nav_controller_output,
+            M.MAVLINK_MSG_ID_WIND_COV: self.wind_cov,
         }
         #: messages about the flight state: none from a stopped vehicle (never NaN)
         self.state_encoders = {
@@ -229,28 +230,69 @@ class VehicleTelemetry:
         nav = getattr(self.p.autopilot, "nav_controller_output", None)
         return nav() if callable(nav) else None
 
+    def wind_cov(self):
+        """The autopilot's wind estimate (WIND_COV: wind_x/y/z are the air's velocity, NED)."""
+        n = self.estimate()
+        if n is None:
+            return None
+        w = [fin(x) for x in n.wind_ned_m_s.tolist()]
+        s = fin(n.wind_sigma_m_s) if math.isfinite(n.wind_sigma_m_s) else math.nan
+        return M.MAVLink_wind_cov_message(int(self.p.t * 1e6), w[0], w[1], w[2], s * s, math.nan,
+                                          fin(n.alt_msl_m), fin(n.pos_sigma_m), math.nan)
+
     # --- flight state -------------------------------------------------------------
     # numpy arrays become lists of Python floats first: scalar arithmetic on them is several
     # times cheaper than on numpy scalars, and this is the hot path at --speedup max
+    def estimate(self):
+        """The autopilot's navigation estimate (NavState), or None: then the truth is reported.
+
+        With the bundled autopilot GLOBAL_POSITION_INT, ATTITUDE(_QUATERNION) and VFR_HUD show
+        what the flight controller believes, as a real one does; HIL_STATE_QUATERNION stays
+        the truth."""
+        ap = self.p.autopilot
+        return getattr(ap, "nav", None) if ap is not None else None
+
     def attitude(self, tr):
+        n = self.estimate()
+        if n is not None:
+            w = n.omega_p.tolist()
+            return M.MAVLink_attitude_message(self._tb, fin(n.roll), fin(n.pitch), fin(n.yaw),
+                                              fin(w[0]), fin(w[1]), fin(w[2]))
         e, w = tr.euler_p.tolist(), tr.omega_p.tolist()
         return M.MAVLink_attitude_message(self._tb, e[0], e[1], e[2], w[0], w[1], w[2])
 
     def attitude_quaternion(self, tr):
+        n = self.estimate()
+        if n is not None:
+            q, w = [fin(x) for x in n.quat.tolist()], [fin(x) for x in n.omega_p.tolist()]
+            return M.MAVLink_attitude_quaternion_message(self._tb, q[0], q[1], q[2], q[3], w[0], w[1], w[2])
         q, w = tr.q_p.tolist(), tr.omega_p.tolist()
         return M.MAVLink_attitude_quaternion_message(self._tb, q[0], q[1], q[2], q[3], w[0], w[1], w[2])
 
     def global_position_int(self, tr):
-        lat, lon, alt = self.geodetic(tr)
-        v = tr.vel_ned.tolist()
-        hdg = int(round(math.degrees(float(tr.euler_p[2])) % 360.0 * 100)) % 36000
+        n = self.estimate()
+        if n is not None:
+            lat, lon, alt = fin(n.lat_deg), fin(n.lon_deg), fin(n.alt_msl_m)
+            v = [fin(x) for x in n.vel_ned_m_s.tolist()]
+            yaw = fin(n.yaw)
+        else:
+            lat, lon, alt = self.geodetic(tr)
+            v = tr.vel_ned.tolist()
+            yaw = float(tr.euler_p[2])
+        hdg = int(round(math.degrees(yaw) % 360.0 * 100)) % 36000
         return M.MAVLink_global_position_int_message(
             self._tb, e7(lat), e7(lon), i32(alt * 1000), i32((alt - self.p.home[2]) * 1000),
             i16(v[0] * 100), i16(v[1] * 100), i16(v[2] * 100), hdg)
 
     def vfr_hud(self, tr):
-        v = tr.vel_ned.tolist()
         thr = int(round(100 * self.p.sim.actuators.motor.throttle))
+        n = self.estimate()
+        if n is not None:
+            v = [fin(x) for x in n.vel_ned_m_s.tolist()]
+            return M.MAVLink_vfr_hud_message(fin(n.airspeed_m_s), math.hypot(v[0], v[1]),
+                                             int(math.degrees(fin(n.yaw)) % 360.0) % 360, thr,
+                                             fin(n.alt_msl_m), fin(n.alt_rate_m_s))
+        v = tr.vel_ned.tolist()
         return M.MAVLink_vfr_hud_message(tr.airspeed_m_s, math.hypot(v[0], v[1]),
                                          int(math.degrees(float(tr.euler_p[2])) % 360.0) % 360, thr,
                                          tr.alt_msl_m, -v[2])
