@@ -175,7 +175,8 @@ def parse_wpl(text: str, source: str = "<wpl>") -> Mission:
     m = Mission(name=Path(source).stem, items=items, source=source, fmt="wpl")
     first = items[0]
     # the convention MAVProxy and Mission Planner follow: line 0 is home, in the absolute frame
-    if first.frame == M.MAV_FRAME_GLOBAL and first.command == M.MAV_CMD_NAV_WAYPOINT:
+    if (first.frame == M.MAV_FRAME_GLOBAL and first.command == M.MAV_CMD_NAV_WAYPOINT
+            and first.current == 1):
         m.wpl_home_item = True
         m.home = (first.lat_deg, first.lon_deg, first.alt_m)
     return m
@@ -344,19 +345,18 @@ def parse_yaml(text: str, source: str = "<yaml>") -> Mission:
     return m
 
 
-def parse_wind(d: dict, where: str) -> dict:
-    out = {}
-    keys = {"speed_m_s": "SIM_WIND_SPD", "from_deg": "SIM_WIND_DIR", "turbulence_m_s": "SIM_WIND_TURB",
-            "vertical_m_s": "SIM_WIND_VERT"}
-    for k, v in d.items():
-        if k not in keys:
-            raise MissionFileError(f"{where}: unknown field {k!r} (known: {sorted(keys)})")
-        out[k] = _num(v, where, k, allow_nan=False)
-    return out
-
-
+#: scenario wind keys -> the vehicle's parameters
 WIND_PARAMS = {"speed_m_s": "SIM_WIND_SPD", "from_deg": "SIM_WIND_DIR", "turbulence_m_s": "SIM_WIND_TURB",
                "vertical_m_s": "SIM_WIND_VERT"}
+
+
+def parse_wind(d: dict, where: str) -> dict:
+    out = {}
+    for k, v in d.items():
+        if k not in WIND_PARAMS:
+            raise MissionFileError(f"{where}: unknown field {k!r} (known: {sorted(WIND_PARAMS)})")
+        out[k] = _num(v, where, k, allow_nan=False)
+    return out
 
 
 def load_mission(path) -> Mission:

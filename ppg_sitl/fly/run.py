@@ -73,6 +73,15 @@ class VehicleRun:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
+    def last_log_line(self) -> str:
+        """The vehicle log's last line (the exception, when it crashed)."""
+        try:
+            self.log.flush()
+            lines = [ln for ln in Path(self.log.name).read_text(errors="replace").splitlines() if ln.strip()]
+        except OSError:
+            return ""
+        return lines[-1].strip()[:300] if lines else ""
+
     def stop(self, timeout: float = 10.0) -> int | None:
         if self._stopped:
             return self.proc.returncode
@@ -201,8 +210,6 @@ def fly(mission, *, speedup: float = math.inf, params: dict | None = None, seed:
 
         h = m.home if m.home is not None else DEFAULT_HOME[:3]
         hdg = m.start_heading_deg if m.start_heading_deg is not None else DEFAULT_HOME[3]
-        if m.fmt == "wpl" and m.home is not None:  # WPL home altitude is MSL of the home point
-            pass
         args += ["--home", f"{h[0]:.8f},{h[1]:.8f},{h[2]:.3f},{hdg:.3f}"]
     if m.start_agl_m is not None:
         args += ["--start-agl", f"{m.start_agl_m:g}"]
@@ -247,7 +254,7 @@ def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_lim
 
     def check_alive():
         if not run.alive():
-            raise FlyError(f"vehicle exited with code {run.proc.returncode} "
+            raise FlyError(f"vehicle exited with code {run.proc.returncode}: {run.last_log_line()} "
                            f"(see {run.log.name})")
 
     # 1. the vehicle's first packets (and a HIL_STATE_QUATERNION: where it is)
@@ -309,7 +316,7 @@ def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_lim
             next_say = now + 0.5
             say(rec.progress_line())
         if not run.alive():
-            rec.end_reason = f"vehicle exited ({run.proc.returncode})"
+            rec.end_reason = f"vehicle exited ({run.proc.returncode}): {run.last_log_line()}"
             break
         if rec.failed_text:
             rec.end_reason = rec.failed_text

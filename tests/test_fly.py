@@ -1,0 +1,238 @@
+"""``ppg-sitl fly``: mission files, the plumbing (ports, cleanup, reentrancy, report), and flights
+with the bundled autopilot (skipped until it plugs into the slot)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from ppg_sitl.fly import MissionFileError, fly, load_mission
+from ppg_sitl.fly.missionfile import parse_plan, parse_wpl, parse_yaml
+from ppg_sitl.sitl.mavlink.dialect import mavlink as M
+
+ROOT = Path(__file__).resolve().parent.parent
+MISSIONS = ROOT / "missions"
+FAKE = ["--sim", "ppg_sitl.testing.fakesim:create_sim"]
+REPORT_KEYS = ("completed", "waypoints_reached", "waypoints_total", "sim_time_s", "wall_time_s",
+               "max_cross_track_m", "rms_cross_track_m", "max_altitude_error_m", "energy_Wh")
+
+
+def have_autopilot() -> bool:
+    try:
+        import autopilot
+    except ImportError:
+        return False
+    return callable(getattr(autopilot, "create_autopilot", None))
+
+
+needs_autopilot = pytest.mark.skipif(not have_autopilot(), reason="the bundled autopilot has no "
+                                     "create_autopilot() yet")
+
+
+# ------------------------------------------------------------------ mission files
+def test_every_bundled_mission_loads():
+    files = sorted(p for p in MISSIONS.iterdir() if p.suffix in (".plan", ".waypoints", ".yaml"))
+    assert len(files) >= 5
+    for p in files:
+        m = load_mission(p)
+        assert m.items or m.scenario, p
+        for it in m.nav_items():
+            if it.has_position:
+                assert -90 <= it.lat_deg <= 90 and -180 <= it.lon_deg <= 180
+
+
+def test_wpl_home_line_and_plan_doJumpId():
+    m = load_mission(MISSIONS / "figure-eight.waypoints")
+    assert m.wpl_home_item and m.home is not None and m.items[0].frame == M.MAV_FRAME_GLOBAL
+    assert m.nav_items()[0].seq == 1  # line 0 (home) is not a waypoint to reach
+    plan = {"fileType": "Plan", "mission": {"items": [
+        {"type": "SimpleItem", "command": 16, "frame": 3, "doJumpId": 7,
+         "params": [0, 0, 0, 0, 47.0, 8.0, 100]},
+        {"type": "SimpleItem", "command": 16, "frame": 3, "doJumpId": 8,
+         "params": [0, 0, 0, 0, 47.001, 8.0, 100]},
+        {"type": "SimpleItem", "command": 177, "frame": 2, "doJumpId": 9,
+         "params": [7, 2, 0, 0, None, None, None]}]}}
+    m = parse_plan(json.dumps(plan), "x.plan")
+    assert m.items[2].param1 == 0.0  # doJumpId 7 is sequence 0
+    assert math.isnan(m.items[2].lat_deg)
+
+
+@pytest.mark.parametrize("text, where", [
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.0\t8.0\t100\t1\n1\t0\t3\t16\t0\t0\t0\t0\t95.0\t8.0\t100\t1\n",
+     ("x.waypoints:3", "latitude")),
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.0\t8.0\t100\t1\n1\t0\t3\t16\t0\t0\t0\t0\t47.0\tabc\t100\t1\n",
+     ("x.waypoints:3", "longitude")),
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.0\t8.0\t100\n", ("x.waypoints:2", "12 fields")),
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.0\t8.0\t100\t1\n2\t0\t3\t16\t0\t0\t0\t0\t47\t8\t1\t1\n",
+     ("x.waypoints:3", "index")),
+    ("QGC WPL 100\n", ("x.waypoints:1", "header")),
+])
+def test_wpl_errors_name_line_and_field(text, where):
+    with pytest.raises(MissionFileError) as e:
+        parse_wpl(text, "x.waypoints")
+    for w in where:
+        assert w in str(e.value)
+
+
+def test_plan_and_yaml_errors_name_the_field():
+    bad = {"fileType": "Plan", "mission": {"items": [
+        {"type": "SimpleItem", "command": 16, "frame": 3, "params": [0, 0, 0, 0, 47.0, 8.0, 100]},
+        {"type": "SimpleItem", "command": 16, "frame": 3, "params": [0, 0, 0, 0, 47.0, None, 100]}]}}
+    with pytest.raises(MissionFileError, match=r"mission.items\[1\].*params\[5\]"):
+        parse_plan(json.dumps(bad), "x.plan")
+    with pytest.raises(MissionFileError, match=r"x.plan:3"):
+        parse_plan('{"fileType": "Plan",\n "mission": {\n "items": [,]}}', "x.plan")
+    bad["mission"]["items"][1] = {"type": "ComplexItem", "complexItemType": "survey"}
+    with pytest.raises(MissionFileError, match=r"items\[1\].*'type'"):
+        parse_plan(json.dumps(bad), "x.plan")
+    with pytest.raises(MissionFileError, match="scenario.*unknown"):
+        parse_yaml("scenario: {kind: step, speed: 3}\n", "x.yaml")
+    with pytest.raises(MissionFileError, match=r"x.yaml:[23]: not valid YAML"):
+        parse_yaml("name: a\nwind: [1, 2\n", "x.yaml")
+    with pytest.raises(MissionFileError, match="wind.*gust"):
+        parse_yaml("scenario: {kind: step}\nwind: {gust: 3}\n", "x.yaml")
+
+
+def test_paper_scenario_file():
+    m = load_mission(MISSIONS / "paper_fig9.yaml")
+    sc = m.scenario
+    assert sc["forward_speed_m_s"] == 8.0 and sc["heading_change_deg"] == 90.0
+    assert sc["alt_change_m"] == 0.0 and m.disarmed_start
+
+
+def test_malformed_file_is_not_uploaded(tmp_path):
+    p = tmp_path / "bad.waypoints"
+    p.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.0\t8.0\t100\t1\n1\t0\t3\t16\t0\t0\t0\t0\t47\t8\n")
+    r = subprocess.run([sys.executable, "-m", "ppg_sitl.cli", "fly", str(p), "--report", str(tmp_path / "r")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert "bad.waypoints:3" in r.stderr
+    assert not (tmp_path / "r").exists()  # no vehicle was started
+
+
+# ------------------------------------------------------------------ plumbing (no autopilot)
+def test_fly_plumbing_report_and_cleanup(tmp_path):
+    """Without the autopilot nothing flies the mission: the upload is accepted, the report is
+    written with every key, the flight is not complete and the vehicle process is gone."""
+    rep = fly(MISSIONS / "box.plan", autopilot=False, timeout_s=20, report_dir=tmp_path,
+              extra_args=FAKE)
+    d = json.loads((tmp_path / "report.json").read_text())
+    for k in REPORT_KEYS:
+        assert k in d
+    assert d["completed"] is False and rep.exit_code == 1
+    assert d["waypoints_total"] == 5 and d["waypoints_reached"] == 0
+    assert d["sim_time_s"] >= 20.0
+    assert (tmp_path / "track.png").stat().st_size > 1000
+    assert (tmp_path / "timeseries.png").stat().st_size > 1000
+    assert (tmp_path / "vehicle.log").exists()
+    assert not _vehicles_with(str(tmp_path))
+
+
+def _vehicles_with(marker: str) -> list[int]:
+    """PIDs of running processes whose command line mentions ``marker``."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit() or int(d.name) == os.getpid():
+            continue
+        try:
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if marker in cmd and "ppg_sitl.cli run" in cmd:
+            out.append(int(d.name))
+    return out
+
+
+def test_two_flights_at_once(tmp_path):
+    """fly is reentrant: two flights in one process at the same time, each on its own ports."""
+    reps = {}
+
+    def go(k):
+        reps[k] = fly(MISSIONS / "box.plan", autopilot=False, timeout_s=10, seed=k,
+                      report_dir=tmp_path / str(k), extra_args=FAKE)
+
+    th = [threading.Thread(target=go, args=(k,)) for k in (1, 2)]
+    for t in th:
+        t.start()
+    for t in th:
+        t.join(120)
+    assert set(reps) == {1, 2}
+    for k in (1, 2):
+        assert reps[k].sim_time_s >= 10.0
+        assert reps[k].link["received"] > 100
+        assert json.loads((tmp_path / str(k) / "report.json").read_text())["seed"] == k
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_vehicle_killed_when_the_caller_is_interrupted(tmp_path):
+    script = textwrap.dedent(f"""
+        import sys
+        from ppg_sitl.fly import fly
+        try:
+            fly({str(MISSIONS / 'box.plan')!r}, autopilot=False, timeout_s=1e5, speedup=1.0,
+                report_dir={str(tmp_path)!r}, extra_args={FAKE!r})
+        except KeyboardInterrupt:
+            print("interrupted", flush=True)
+            sys.exit(3)
+    """)
+    child = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not _vehicles_with(str(tmp_path)) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert _vehicles_with(str(tmp_path)), "the vehicle never started"
+        time.sleep(1.0)
+        child.send_signal(signal.SIGINT)
+        out, _ = child.communicate(timeout=30)
+    finally:
+        if child.poll() is None:
+            child.kill()
+    assert child.returncode == 3 and "interrupted" in out
+    deadline = time.monotonic() + 10
+    while _vehicles_with(str(tmp_path)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _vehicles_with(str(tmp_path))
+
+
+def test_fixture_context_manager_starts_and_stops():
+    from ppg_sitl.testing.fixture import sitl_vehicle
+
+    with sitl_vehicle(*FAKE, autopilot=False, speedup=5) as v:
+        assert v.alive()
+        assert v.upload_mission(MISSIONS / "box.plan") == M.MAV_MISSION_ACCEPTED
+        pid = v.proc.pid
+    assert v.proc.poll() is not None
+    assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(f"/proc/{pid}/status").read_text()
+
+
+# ------------------------------------------------------------------ flights (the autopilot)
+@needs_autopilot
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["box.plan", "figure-eight.waypoints"])
+def test_mission_flown_to_completion(name, tmp_path):
+    rep = fly(MISSIONS / name, report_dir=tmp_path)
+    assert rep.completed, rep.end_reason
+    assert rep.waypoints_reached == rep.waypoints_total
+    assert rep.max_cross_track_m < 30.0
+    assert rep.energy_Wh > 0.0
+
+
+@needs_autopilot
+@pytest.mark.slow
+def test_paper_fig9_targets(tmp_path):
+    rep = fly(MISSIONS / "paper_fig9.yaml", report_dir=tmp_path)
+    assert rep.completed, rep.end_reason
+    assert rep.altitude_undershoot_m <= 2.4
+    assert abs(rep.thrust_error_pct) <= 5.0
+    assert rep.heading_error_after_30s_deg <= 2.0
+    assert rep.speed_error_after_30s_m_s <= 0.2
