@@ -89,6 +89,8 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--truth-log", action="store_true", help="write the true state as CSV at the physics rate")
     p.add_argument("--no-autopilot", action="store_true",
                    help="no bundled autopilot: actuators from RC, servo outputs or HIL_ACTUATOR_CONTROLS")
+    p.add_argument("--disarmed", action="store_true",
+                   help="start disarmed: gliding with the motor off until armed (default: armed, LOITER)")
     p.add_argument("--autopilot", default="bundled", help="autopilot factory MODULE:CALLABLE (default: bundled)")
     p.add_argument("--mav-type", type=int, default=28, help="HEARTBEAT type (default 28, MAV_TYPE_PARAFOIL)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many simulated seconds")
@@ -125,7 +127,7 @@ def config_from_args(args):
         api=api, outs=list(args.out), log_dir=args.log_dir, tlog=not args.no_tlog,
         truth_log=args.truth_log, autopilot=None if args.no_autopilot else args.autopilot,
         mav_type=args.mav_type, duration_s=args.duration, sim=args.sim,
-        start_agl_m=args.start_agl)
+        start_agl_m=args.start_agl, start_disarmed=args.disarmed)
     key = args.signing_key if args.signing_key is not None else os.environ.get("PPG_SITL_SIGNING_KEY")
     if key:
         from ppg_sitl.sitl.mavlink.signing import key_from_text
@@ -160,6 +162,7 @@ def run_main(args) -> int:
     except OSError as exc:
         print(f"ppg-sitl run: {exc}", file=sys.stderr)
         return 1
+    print(proc.start_line(), flush=True)
     rc = proc.run()
     c = proc.counts
     logging.getLogger("ppg_sitl.run").info(

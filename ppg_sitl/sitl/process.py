@@ -233,6 +233,21 @@ class VehicleProcess:
         else:
             self._ctrl_every = 0
 
+    def start_line(self) -> str:
+        """Where to connect, the system id and the mode (``ppg-sitl run`` prints it at start)."""
+        cfg = self.cfg
+        gcs = f"{cfg.gcs[0]}:{cfg.gcs[1]}" if cfg.gcs else "none"
+        api = cfg.api if cfg.api is not None else ("127.0.0.1", API_PORT_BASE + cfg.instance)
+        api_s = f"{api[0]}:{api[1]}" if api[1] > 0 else "none"
+        outs = "".join(f", out {h}:{p}" for h, p in cfg.outs)
+        ap = self.autopilot
+        armed = bool(getattr(ap, "armed", self.armed)) if ap is not None else self.armed
+        who = "bundled autopilot" if ap is not None else "no autopilot"
+        return (f"ppg-sitl: system id {self.sysid}, GCS {gcs}, API {api_s}{outs}; mode "
+                f"{self.modes.name_of(self.modes.current_custom_mode)}, "
+                f"{'armed' if armed else 'disarmed'} ({who}), x"
+                f"{'max' if not math.isfinite(cfg.speedup) else f'{cfg.speedup:g}'}")
+
     # ------------------------------------------------------------------ output
     def timestamp_us(self) -> int:
         return int(round((self.epoch0 + self.t) * 1e6))
