@@ -6,8 +6,8 @@ The store keeps one list of MISSION_ITEM_INT-like items per mission_type
 cannot fly (MAV_MISSION_UNSUPPORTED) and ``store.on_change`` to hear about a
 new mission.  Nothing here flies the mission.
 
-Upload: MISSION_COUNT → MISSION_REQUEST_INT 0..n-1 (re-requested after a
-timeout, 5 tries) → MISSION_ACK after the last item.  A failed upload leaves
+Upload: MISSION_COUNT → MISSION_REQUEST_INT 0..n-1 (re-requested every 250 ms,
+cancelled after 5 s without an item, as PX4) → MISSION_ACK after the last item.  A failed upload leaves
 the old mission in place.  Download: MISSION_REQUEST_LIST → MISSION_COUNT →
 MISSION_ITEM_INT per request (MISSION_REQUEST and MISSION_ITEM are answered
 with the _INT forms).  MISSION_CLEAR_ALL and COUNT 0 clear.
@@ -104,15 +104,15 @@ def check_item(msg, is_float: bool) -> tuple[int | None, int, int]:
 
 
 class MissionProtocol:
-    ITEM_TIMEOUT_S = 0.5
-    RETRIES = 5
+    ITEM_TIMEOUT_S = 0.25  #: re-request a missing item after this long (PX4: 250 ms)
+    PROTOCOL_TIMEOUT_S = 5.0  #: cancel an upload when nothing came for this long (PX4: 5 s)
 
     def __init__(self, store: MissionStore, send: Callable, sysid: int, compid: int = 1):
         self.store = store
         self.send = send
         self.sysid = sysid
         self.compid = compid
-        self._up = None  # (peer, mission_type, count, items, next_seq, deadline, tries)
+        self._up = None  # (peer, mission_type, count, items, next_seq, deadline, last_received)
         self._done = None  # (peer, mission_type, count) of the last upload that completed
 
     def _item(self, t, msg, typ, peer, mtype) -> None:
@@ -152,16 +152,16 @@ class MissionProtocol:
             self._done = (upeer, mtype, count)
             self._ack(upeer, mtype, M.MAV_MISSION_ACCEPTED)
         else:
-            self._up = (upeer, mtype, count, items, seq + 1, 0.0, 0)
+            self._up = (upeer, mtype, count, items, seq + 1, 0.0, t)
             self._request(t)
 
     def _ack(self, peer, mtype, result):
         self.send(M.MAVLink_mission_ack_message(peer[0], peer[1], result, mtype))
 
     def _request(self, t):
-        peer, mtype, count, items, seq, _, tries = self._up
+        peer, mtype, count, items, seq, _, last = self._up
         self.send(M.MAVLink_mission_request_int_message(peer[0], peer[1], seq, mtype))
-        self._up = (peer, mtype, count, items, seq, t + self.ITEM_TIMEOUT_S, tries)
+        self._up = (peer, mtype, count, items, seq, t + self.ITEM_TIMEOUT_S, last)
 
     def handle(self, t: float, msg) -> bool:
         """``t`` is the wall clock: the item timeouts are the link's, not the simulation's."""
@@ -182,7 +182,7 @@ class MissionProtocol:
             if n > 1000:
                 self._ack(peer, mtype, M.MAV_MISSION_NO_SPACE)
                 return True
-            self._up = (peer, mtype, n, [], 0, 0.0, 0)
+            self._up = (peer, mtype, n, [], 0, 0.0, t)
             self._request(t)
             return True
         if typ in ("MISSION_ITEM_INT", "MISSION_ITEM"):
@@ -226,14 +226,12 @@ class MissionProtocol:
         return M.MAVLink_mission_current_message(self.store.current if n else 0, n, 0, 0)
 
     def poll(self, t: float) -> None:
-        """Re-request a missing item after a timeout; give up after RETRIES."""
+        """Re-request a missing item every ITEM_TIMEOUT_S; cancel after PROTOCOL_TIMEOUT_S of silence."""
         up = self._up
         if up is None or t < up[5]:
             return
-        if up[6] >= self.RETRIES:
+        if t - up[6] > self.PROTOCOL_TIMEOUT_S:
             self._ack(up[0], up[1], M.MAV_MISSION_OPERATION_CANCELLED)
             self._up = None
             return
-        self._up = up[:6] + (up[6] + 1,)
         self._request(t)
-        self._up = self._up[:6] + (up[6] + 1,)
