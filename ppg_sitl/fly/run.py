@@ -37,7 +37,7 @@ from ppg_sitl.fly.report import Report, build_report
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M
 
 PX4_MAIN_AUTO, PX4_AUTO_MISSION = 4, 4
-STARTUP_WALL_S = 180.0  #: a cold numba cache takes ~25-60 s to the first packet on a loaded machine
+STARTUP_WALL_S = 180.0  #: a cold compiled-kernel cache takes ~25-60 s to the first packet on a loaded machine
 EARTH_R = 6378137.0
 
 
