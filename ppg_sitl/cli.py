@@ -7,38 +7,29 @@
     ppg-sitl calibrate  re-fit the default vehicle to the paper
     ppg-sitl vehicles   list the bundled vehicles
 
-Bad numbers, files or names give a one-line error and exit code 2.
+Bad numbers, files or names give a one-line error and exit code 2: every verb's
+options go through the converters of :mod:`ppg_sitl.cli_args` (finite, in range),
+and a verb raises :class:`CliError` for what only shows once they are parsed.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from ppg_sitl import cli_args as ca
+from ppg_sitl.cli_args import CliError
 
-class CliError(Exception):
-    """A user error: printed as one line, exit code 2."""
+__all__ = ["CliError", "build_parser", "main"]
 
 
-def _finite(kind=float, positive=False, nonneg=False):
-    def conv(text):
-        try:
-            v = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-        if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"must be finite: {text!r}")
-        if positive and v <= 0:
-            raise argparse.ArgumentTypeError(f"must be > 0: {text!r}")
-        if nonneg and v < 0:
-            raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
-        return v
-    return conv
+def _finite(kind=float, positive=False, nonneg=False, hi=None):
+    """A finite number (> 0 with ``positive``, >= 0 with ``nonneg``, <= ``hi``)."""
+    return ca.number(kind, lo=0 if positive or nonneg else None, hi=hi, lo_open=positive)
 
 
 def _model(name):
@@ -49,6 +40,10 @@ def _model(name):
         return Model.load(name)
     except SchemaError as exc:
         raise CliError(str(exc)) from None
+
+
+#: the longest open-loop run of `simulate` (s)
+SIMULATE_MAX_S = 3600.0
 
 
 # --- trim --------------------------------------------------------------------
@@ -255,7 +250,7 @@ def cmd_params(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from ppg_sitl.config.vehicle import VEHICLE_DIR
 
-    p = argparse.ArgumentParser(prog="ppg-sitl", description="UAV powered paraglider SITL (Ochi & Watanabe 2011)")
+    p = ca.Parser(prog="ppg-sitl", description="UAV powered paraglider SITL (Ochi & Watanabe 2011)")
     sub = p.add_subparsers(dest="verb", required=True)
 
     try:
@@ -270,11 +265,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("trim", help="steady glide (default), level flight (--airspeed) or turn (--delta-r)")
     t.add_argument("--vehicle", default="default")
-    t.add_argument("--airspeed", type=_finite(positive=True), help="powered level flight at this airspeed, m/s")
-    t.add_argument("--forward-speed", type=_finite(positive=True),
+    t.add_argument("--airspeed", type=_finite(positive=True, hi=100.0),
+                   help="powered level flight at this airspeed, m/s")
+    t.add_argument("--forward-speed", type=_finite(positive=True, hi=100.0),
                    help="powered level flight at this canopy body-axis velocity u_c, m/s (solves the airspeed)")
-    t.add_argument("--delta-r", type=_finite(), help="steady turn with this differential brake")
-    t.add_argument("--alt", type=_finite(), default=0.0, help="altitude MSL, m (default 0)")
+    t.add_argument("--delta-r", type=ca.number(float, -1.0, 1.0, what="differential brake"),
+                   help="steady turn with this differential brake, -1..1")
+    t.add_argument("--alt", type=ca.altitude, default=0.0, help="altitude MSL, m (default 0)")
     t.add_argument("--json", action="store_true")
     t.set_defaults(func=cmd_trim)
 
@@ -289,9 +286,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--maneuver", default="differential-impulse",
                    help="collective-impulse, differential-impulse, differential-wave, left-step, none")
     s.add_argument("--input", help="CSV with columns t, thrust_N, delta_left, delta_right")
-    s.add_argument("--duration", type=_finite(positive=True), default=20.0, help="s (default 20)")
-    s.add_argument("--rate", type=_finite(positive=True), default=50.0, help="output rate, Hz (default 50)")
-    s.add_argument("--alt", type=_finite(), default=1000.0, help="altitude MSL, m (default 1000)")
+    s.add_argument("--duration", type=ca.positive(SIMULATE_MAX_S, "duration"), default=20.0,
+                   help=f"s, <= {SIMULATE_MAX_S:g} (default 20)")
+    s.add_argument("--rate", type=ca.positive(1000.0, "rate"), default=50.0, help="output rate, Hz (default 50)")
+    s.add_argument("--alt", type=ca.altitude, default=1000.0, help="altitude MSL, m (default 1000)")
     s.add_argument("--out", default="simulate.csv")
     s.add_argument("--plot", help="write a PNG of the response")
     s.set_defaults(func=cmd_simulate)
@@ -302,7 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "vehicles/calibration/default_initial.yaml holds the geometry-based first guesses)")
     c.add_argument("--name", default="default")
     c.add_argument("--out", help="output YAML (default: the package's vehicles/NAME.yaml)")
-    c.add_argument("--max-nfev", type=int, default=1500)
+    c.add_argument("--max-nfev", type=ca.number(int, 1, 10**6, what="evaluations"), default=1500)
     c.set_defaults(func=cmd_calibrate)
 
     v = sub.add_parser("vehicles", help="list the bundled vehicles")
@@ -316,7 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     mm = sub.add_parser("mode-map", help="teach MAVProxy/pymavlink the vehicle's mode names "
                                          "(merges ~/.pymavlink/custom_mode_map.json)")
-    mm.add_argument("--mav-type", type=int, default=28, help="HEARTBEAT type the vehicle uses (default 28)")
+    mm.add_argument("--mav-type", type=ca.byte, default=28, help="HEARTBEAT type the vehicle uses (default 28)")
     mm.add_argument("--file", help="the table to write (default ~/.pymavlink/custom_mode_map.json)")
     mm.add_argument("--print", action="store_true", help="print the entry instead of writing it")
     mm.set_defaults(func=cmd_mode_map)
@@ -326,16 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except CliError as exc:
-        print(f"ppg-sitl {args.verb}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
-    except BrokenPipeError:  # `ppg-sitl params | head`
-        sys.stderr.close()
-        return 0
+    return ca.main_exit(args.func, args, args.verb)
 
 
 if __name__ == "__main__":

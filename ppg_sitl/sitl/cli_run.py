@@ -12,57 +12,14 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import os
 import sys
 
-from ppg_sitl.sitl.mavlink.endpoint import parse_hostport
+from ppg_sitl import cli_args as ca
+from ppg_sitl.cli_args import CliError
 
-
-def _home(text: str) -> tuple[float, float, float, float]:
-    parts = [p for p in text.replace(" ", "").split(",") if p != ""]
-    if len(parts) not in (3, 4):
-        raise argparse.ArgumentTypeError("--home wants LAT,LON,ALT[,HEADING]")
-    try:
-        vals = [float(p) for p in parts]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--home: not numbers: {text!r}") from None
-    if len(vals) == 3:
-        vals.append(0.0)
-    lat, lon, alt, hdg = vals
-    if not (all(math.isfinite(v) for v in vals) and -90 <= lat <= 90 and -180 <= lon <= 180):
-        raise argparse.ArgumentTypeError(f"--home out of range: {text!r}")
-    return lat, lon, alt, hdg % 360.0
-
-
-def _speedup(text: str) -> float:
-    if text.lower() in ("max", "inf", "lockstep"):
-        return math.inf
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError("--speedup wants a number > 0 or 'max'") from None
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError("--speedup wants a number > 0 or 'max'")
-    return v
-
-
-def _hostport(text: str):
-    try:
-        return parse_hostport(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-
-
-def _param(text: str) -> tuple[str, float]:
-    name, sep, value = text.partition("=")
-    try:
-        v = float(value)
-    except ValueError:
-        v = math.nan
-    if not sep or not name.strip() or not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"--param wants NAME=NUMBER, got {text!r}")
-    return name.strip().upper(), v
+#: most simultaneous instances (system ids 1..251)
+MAX_INSTANCE = 250
 
 
 def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -70,19 +27,21 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
     h = ",".join(f"{v:g}" for v in DEFAULT_HOME)
     p.add_argument("--vehicle", default="default", help="bundled vehicle name or a YAML file (default: default)")
-    p.add_argument("--home", type=_home, default=DEFAULT_HOME,
+    p.add_argument("--home", type=ca.home, default=DEFAULT_HOME,
                    help=f"home LAT,LON,GROUND_ALT_MSL,HEADING; the vehicle starts --start-agl above it "
                         f"in trimmed flight on that heading (default {h})")
-    p.add_argument("--start-agl", type=float, default=150.0, help="start height above home, m (default 150)")
-    p.add_argument("--instance", "-I", type=int, default=0,
-                   help=f"instance N: system id N+1, API port {API_PORT_BASE}+N (default 0)")
-    p.add_argument("--speedup", type=_speedup, default=1.0, help="N x real time, or 'max' for lock-step as fast as possible")
-    p.add_argument("--seed", type=int, default=0, help="random seed (turbulence, sensor noise)")
-    p.add_argument("--gcs-port", type=int, default=GCS_PORT,
+    p.add_argument("--start-agl", type=ca.positive(ca.ALT_MAX_M - ca.ALT_MIN_M, "start height"), default=150.0,
+                   help="start height above home, m, > 0 (default 150)")
+    p.add_argument("--instance", "-I", type=ca.number(int, 0, MAX_INSTANCE, what="instance"), default=0,
+                   help=f"instance N (0..{MAX_INSTANCE}): system id N+1, API port {API_PORT_BASE}+N (default 0)")
+    p.add_argument("--speedup", type=ca.speedup, default=1.0,
+                   help="N x real time, or 'max' for lock-step as fast as possible")
+    p.add_argument("--seed", type=ca.seed, default=0, help="random seed >= 0 (turbulence, sensor noise)")
+    p.add_argument("--gcs-port", type=ca.port, default=GCS_PORT,
                    help=f"ground-station port on 127.0.0.1 (default {GCS_PORT}; 0 = none)")
-    p.add_argument("--api-port", type=int, default=None,
+    p.add_argument("--api-port", type=ca.port, default=None,
                    help=f"API/MAVSDK port on 127.0.0.1 (default {API_PORT_BASE}+instance; 0 = none)")
-    p.add_argument("--out", type=_hostport, action="append", default=[], metavar="HOST:PORT",
+    p.add_argument("--out", type=ca.hostport, action="append", default=[], metavar="HOST:PORT",
                    help="additional UDP endpoint (repeatable)")
     p.add_argument("--log-dir", default=".", help="directory for the .tlog and truth CSV (default: cwd)")
     p.add_argument("--no-tlog", action="store_true", help="do not write a telemetry log")
@@ -91,19 +50,29 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help="no bundled autopilot: actuators from RC, servo outputs or HIL_ACTUATOR_CONTROLS")
     p.add_argument("--disarmed", action="store_true",
                    help="start disarmed: gliding with the motor off until armed (default: armed, LOITER)")
-    p.add_argument("--autopilot", default="bundled", help="autopilot factory MODULE:CALLABLE (default: bundled)")
-    p.add_argument("--mav-type", type=int, default=28, help="HEARTBEAT type (default 28, MAV_TYPE_PARAFOIL)")
-    p.add_argument("--duration", type=float, default=None, help="stop after this many simulated seconds")
+    p.add_argument("--autopilot", default="bundled", type=_autopilot_spec,
+                   help="autopilot factory MODULE:CALLABLE (default: bundled)")
+    p.add_argument("--mav-type", type=ca.byte, default=28, help="HEARTBEAT type (default 28, MAV_TYPE_PARAFOIL)")
+    p.add_argument("--duration", type=ca.duration, default=None,
+                   help=f"stop after this many simulated seconds (> 0, <= {ca.DURATION_MAX_S:g})")
     p.add_argument("--signing-key", default=None, metavar="KEY",
                    help="MAVLink 2 signing: 64 hex digits or a passphrase (SHA-256, as MAVProxy's "
                         "'signing setup'); default $PPG_SITL_SIGNING_KEY, else no signing")
     p.add_argument("--signing-allow-unsigned", action="store_true",
                    help="with a signing key, still accept unsigned packets")
-    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", type=_param,
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", type=ca.param,
                    help="set a parameter at start (repeatable), e.g. --param SIM_WIND_SPD=5")
-    p.add_argument("--sim", default="model", help=argparse.SUPPRESS)  # or a stand-in's MODULE:FACTORY
+    p.add_argument("--sim", default="model", type=_sim_spec, help=argparse.SUPPRESS)  # or "MODULE:FACTORY"
     p.add_argument("--verbose", "-v", action="store_true")
     return p
+
+
+def _autopilot_spec(text: str) -> str:
+    return text if text == "bundled" else ca.factory_spec(text)
+
+
+def _sim_spec(text: str) -> str:
+    return text if text == "model" else ca.factory_spec(text)
 
 
 def add_run_parser(subparsers) -> argparse.ArgumentParser:
@@ -116,8 +85,17 @@ def add_run_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def config_from_args(args):
+    """The SitlConfig of parsed arguments; CliError for a combination that cannot work."""
     from ppg_sitl.sitl.process import SitlConfig
 
+    if args.home[2] + args.start_agl > ca.ALT_MAX_M:
+        raise CliError(f"--home elevation {args.home[2]:g} m + --start-agl {args.start_agl:g} m is above "
+                       f"the modelled atmosphere ({ca.ALT_MAX_M:g} m MSL)")
+    if not args.no_tlog or args.truth_log:
+        if not os.path.isdir(args.log_dir):
+            raise CliError(f"--log-dir {args.log_dir!r} is not a directory")
+        if not os.access(args.log_dir, os.W_OK | os.X_OK):
+            raise CliError(f"--log-dir {args.log_dir!r} is not writable")
     api = None
     if args.api_port is not None:
         api = ("127.0.0.1", args.api_port) if args.api_port > 0 else None
@@ -132,7 +110,10 @@ def config_from_args(args):
     if key:
         from ppg_sitl.sitl.mavlink.signing import key_from_text
 
-        cfg.signing_key = key_from_text(key)
+        try:
+            cfg.signing_key = key_from_text(key)
+        except ValueError as exc:
+            raise CliError(f"--signing-key: {exc}") from None
         cfg.signing_allow_unsigned = args.signing_allow_unsigned
     cfg.params = dict(args.param)
     if args.api_port == 0:
@@ -141,24 +122,17 @@ def config_from_args(args):
 
 
 def run_main(args) -> int:
+    """The ``run`` verb; a user error raises CliError (one line, exit code 2)."""
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     from ppg_sitl.config.schema import SchemaError
+    from ppg_sitl.sitl.process import SitlConfigError, VehicleProcess
 
-    if not 0 <= args.instance <= 250:
-        print("ppg-sitl run: --instance must be 0..250", file=sys.stderr)
-        return 2
+    cfg = config_from_args(args)
     try:
-        from ppg_sitl.sitl.process import VehicleProcess
-
-        cfg = config_from_args(args)
         proc = VehicleProcess(cfg)
-    except SchemaError as exc:
-        print(f"ppg-sitl run: {exc}", file=sys.stderr)
-        return 2
-    except ValueError as exc:
-        print(f"ppg-sitl run: {exc}", file=sys.stderr)
-        return 2
+    except (SchemaError, SitlConfigError) as exc:
+        raise CliError(str(exc)) from None
     except OSError as exc:
         print(f"ppg-sitl run: {exc}", file=sys.stderr)
         return 1
@@ -174,8 +148,8 @@ def run_main(args) -> int:
 
 
 def main(argv=None) -> int:
-    p = configure_parser(argparse.ArgumentParser(prog="ppg-sitl run"))
-    return run_main(p.parse_args(argv))
+    p = configure_parser(ca.Parser(prog="ppg-sitl run"))
+    return ca.main_exit(run_main, p.parse_args(argv), "run")
 
 
 if __name__ == "__main__":

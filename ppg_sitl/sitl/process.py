@@ -66,6 +66,23 @@ MAX_DATAGRAMS_PER_TICK = 24
 GPS_FEED_MIN_HZ = 20.0  #: the GPS model is fed truth at least this often (it interpolates between)
 
 
+class SitlConfigError(ValueError):
+    """A configuration the vehicle cannot start with (bad parameter, unknown sim or autopilot)."""
+
+
+def load_factory(spec: str, default_attr: str, what: str):
+    """The callable named by ``MODULE[:CALLABLE]``; SitlConfigError if there is none."""
+    modname, _, attr = spec.partition(":")
+    try:
+        mod = importlib.import_module(modname)
+    except ImportError as exc:
+        raise SitlConfigError(f"{what} {spec!r}: cannot import {modname!r} ({exc})") from None
+    f = getattr(mod, attr or default_attr, None)
+    if not callable(f):
+        raise SitlConfigError(f"{what} {spec!r}: {modname} has no callable {attr or default_attr!r}")
+    return f
+
+
 @dataclass
 class SitlConfig:
     vehicle: str = "default"
@@ -109,8 +126,7 @@ def load_autopilot(spec: str | None, process):
             log.info("bundled autopilot has no create_autopilot(): not plugged in")
             return None
         return factory(process)
-    modname, _, attr = spec.partition(":")
-    return getattr(importlib.import_module(modname), attr or "create_autopilot")(process)
+    return load_factory(spec, "create_autopilot", "--autopilot")(process)
 
 
 class VehicleProcess:
@@ -124,15 +140,18 @@ class VehicleProcess:
         self.mav_type = cfg.mav_type
         if sim is None:
             if cfg.sim != "model":  # a stand-in "MODULE:FACTORY" (tests, benchmarks)
-                modname, _, attr = cfg.sim.partition(":")
-                factory = getattr(importlib.import_module(modname), attr or "create_sim")
+                factory = load_factory(cfg.sim, "create_sim", "--sim")
                 sim = factory(self.vehicle, home=tuple(cfg.home), seed=cfg.seed,
                               start_agl_m=cfg.start_agl_m)
             else:
+                from ppg_sitl.analysis.trim import TrimError
                 from ppg_sitl.sim.simulation import Simulation
 
-                sim = Simulation(self.vehicle, home=tuple(cfg.home), start_agl_m=cfg.start_agl_m,
-                                 seed=cfg.seed)
+                try:
+                    sim = Simulation(self.vehicle, home=tuple(cfg.home), start_agl_m=cfg.start_agl_m,
+                                     seed=cfg.seed)
+                except TrimError as exc:
+                    raise SitlConfigError(f"no trimmed start at the home and start height: {exc}") from None
         self.sim = sim
         self.dt = float(sim.dt)
         self.k = 0  #: process steps (the process clock is k * dt)
@@ -219,7 +238,7 @@ class VehicleProcess:
         for name, value in cfg.params.items():
             ok, why = self.params.set(name, value)
             if not ok:
-                raise ValueError(f"parameter {name} = {value:g}: {why}")
+                raise SitlConfigError(f"parameter {name} = {value:g}: {why}")
         self.param_proto = ParamProtocol(self.params, self.reply, self._param_note, broadcast=self.send)
         self.vehicle_commands = VehicleCommands(self)
         self.vehicle_commands.register(self.commands)
