@@ -52,6 +52,9 @@ class Recorder:
         self.end_reason = ""
         self.vehicle_exit = None
         self.wall_time_s = 0.0
+        self.first_packet_wall = None  #: time.monotonic() of the first state received
+        self.flight_wall_s = 0.0  #: from the first state received to the end
+        self.end_wall = None  #: time.monotonic() at the end of the flight (before shutdown)
         self.link_counts: dict = {}
         self._first_wall = None
         self._nav_seqs: list[int] = []
@@ -71,6 +74,10 @@ class Recorder:
             row = (t, m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3, m.vx * 0.01, m.vy * 0.01, m.vz * 0.01,
                    yaw, roll, pitch, m.true_airspeed * 0.01)
             self.t = t
+            if self.last is None:
+                import time
+
+                self.first_packet_wall = time.monotonic()
             self.last = row
             self.states.append(row)
         elif typ == "SERVO_OUTPUT_RAW":

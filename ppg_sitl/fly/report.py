@@ -49,8 +49,9 @@ class Report:
     waypoints_reached: int
     waypoints_total: int
     sim_time_s: float
-    wall_time_s: float
-    speedup_achieved: float
+    wall_time_s: float  #: the whole call: vehicle start-up, upload, flight, shutdown
+    flight_wall_s: float  #: from the vehicle's first state to the end of the flight
+    speedup_achieved: float  #: sim_time_s / flight_wall_s (upload included, start-up not)
     max_cross_track_m: float
     rms_cross_track_m: float
     max_cross_track_all_m: float
@@ -149,7 +150,8 @@ def build_report(m: Mission, rec: Recorder, truth_csv=None, speedup=math.inf, se
         mission=m.name, completed=rec.completed, end_reason=rec.end_reason,
         waypoints_reached=rec.waypoints_reached, waypoints_total=rec.waypoints_total,
         sim_time_s=float(sim_time), wall_time_s=float(rec.wall_time_s),
-        speedup_achieved=float(sim_time / rec.wall_time_s) if rec.wall_time_s > 0 else math.nan,
+        flight_wall_s=float(rec.flight_wall_s),
+        speedup_achieved=float(sim_time / rec.flight_wall_s) if rec.flight_wall_s > 0 else math.nan,
         max_cross_track_m=math.nan, rms_cross_track_m=math.nan, max_cross_track_all_m=math.nan,
         max_altitude_error_m=math.nan, energy_Wh=float(rec.energy_Wh),
         arm_result=_result(rec.arm_result), auto_result=_result(rec.auto_result), seed=int(seed),

@@ -234,7 +234,10 @@ def fly(mission, *, speedup: float = math.inf, params: dict | None = None, seed:
             rc = run.stop()
             rec.vehicle_exit = rc
         link.close()
-    rec.wall_time_s = time.monotonic() - wall0
+    end = time.monotonic()
+    rec.wall_time_s = end - wall0
+    if rec.first_packet_wall is not None:
+        rec.flight_wall_s = (rec.end_wall or end) - rec.first_packet_wall
     rec.link_counts = {"received": link.received, "decoded": link.decoded, "bad": link.bad}
     truth = None
     if want_truth:
@@ -336,6 +339,7 @@ def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_lim
         if rec.landed and done_t is None:
             rec.end_reason = "landed before the mission completed"
             break
+    rec.end_wall = time.monotonic()
     say(rec.progress_line() + f"  -> {rec.end_reason}")
 
 

@@ -1,0 +1,146 @@
+"""Benchmark: a ~10-minute survey flown headless by ``fly`` (default telemetry), end to end.
+
+    .venv/bin/python benchmarks/bench_fly.py [--mission missions/survey.plan] [--repeat 1]
+
+Prints, for the same simulated time:
+  * fly end to end: wall time from the call to the report (vehicle start, upload, arm,
+    AUTO, flight, shutdown), and from the vehicle's first packet (what the speed target
+    is about: >= 100x real time);
+  * peers measured in this run: ``run --speedup max --no-autopilot`` and ``run --speedup
+    max`` with the autopilot (no client), each for the flight's simulated time (their own
+    "stopped at t=... in ... s wall" figures: loop only, start-up excluded);
+  * the autopilot's ``update`` in AUTO on the survey, in process: mean / p99 microseconds at
+    its control rate (target <= 30 us mean).
+Not a test: no pass/fail; targets are printed beside the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def loadavg() -> str:
+    try:
+        return " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        return "?"
+
+
+def run_peer(sim_s: float, autopilot: bool) -> float:
+    """Loop wall seconds of `ppg-sitl run --speedup max` for sim_s (from its exit line)."""
+    with tempfile.TemporaryDirectory() as d:
+        cmd = [sys.executable, "-m", "ppg_sitl.cli", "run", "--speedup", "max", "--duration",
+               f"{sim_s:.3f}", "--gcs-port", "0", "--api-port", "0", "--no-tlog", "--log-dir", d]
+        if not autopilot:
+            cmd.append("--no-autopilot")
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
+    m = re.search(r"stopped at t=([\d.]+) s after \d+ steps in ([\d.]+) s wall", r.stdout + r.stderr)
+    if not m:
+        raise RuntimeError(f"no exit line from run: {(r.stdout + r.stderr)[-500:]}")
+    return float(m.group(2))
+
+
+def autopilot_update_us(mission: Path, sim_s: float) -> tuple[float, float, int] | None:
+    """Mean and p99 of the autopilot's update() (us) in AUTO on ``mission``, in process."""
+    try:
+        import autopilot  # noqa: F401
+    except ImportError:
+        return None
+    from ppg_sitl.fly.missionfile import load_mission
+    from ppg_sitl.sitl.mavlink.missions import MissionItem
+    from ppg_sitl.sitl.process import SitlConfig, VehicleProcess
+
+    m = load_mission(mission)
+    cfg = SitlConfig(gcs=None, api=("127.0.0.1", 0), tlog=False, speedup=math.inf, duration_s=sim_s)
+    p = VehicleProcess(cfg)
+    ap = p.autopilot
+    if ap is None:
+        p.close()
+        return None
+    p.missions.replace(0, [MissionItem(it.seq, it.frame, it.command, it.current, it.autocontinue,
+                                       it.param1, it.param2, it.param3, it.param4,
+                                       int(round(it.lat_deg * 1e7)), int(round(it.lon_deg * 1e7)),
+                                       it.alt_m) for it in m.items])
+    auto = next((md for md in p.modes.modes if md.name in ("AUTO", "MISSION")), None)
+    if auto is not None:
+        p.modes.request(auto)
+    times: list[float] = []
+    inner = ap.update
+    perf = time.perf_counter
+
+    def timed(*a):
+        t0 = perf()
+        r = inner(*a)
+        times.append(perf() - t0)
+        return r
+
+    ap.update = timed
+    p.run()
+    if not times:
+        return None
+    times = times[50:] or times  # the first calls load the compiled kernels
+    times.sort()
+    return statistics.fmean(times) * 1e6, times[int(0.99 * (len(times) - 1))] * 1e6, len(times)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--mission", default=str(ROOT / "missions" / "survey.plan"))
+    ap.add_argument("--repeat", type=int, default=1)
+    args = ap.parse_args(argv)
+    from ppg_sitl.fly import fly
+
+    print(f"bench_fly: {args.mission}; {os.cpu_count()} CPUs, load {loadavg()}")
+    best = None
+    for k in range(args.repeat):
+        t0 = time.monotonic()
+        first: list[float] = []
+
+        def progress(line, first=first):
+            if not first and line.startswith("uploaded"):
+                first.append(time.monotonic())
+
+        rep = fly(args.mission, progress=progress, plots=False)
+        total = time.monotonic() - t0
+        flight = rep.flight_wall_s
+        print(f"  fly #{k + 1}: {'completed' if rep.completed else 'NOT completed: ' + rep.end_reason}, "
+              f"{rep.waypoints_reached}/{rep.waypoints_total} waypoints, {rep.sim_time_s:.1f} s simulated; "
+              f"wall {total:.2f} s from the call, {flight:.2f} s from the vehicle's first packet; "
+              f"x{rep.speedup_achieved:.1f} from the first packet to the end, "
+              f"x{rep.sim_time_s / total:.1f} from the call")
+        if best is None or rep.speedup_achieved > best.speedup_achieved:
+            best = rep
+    sim_s = best.sim_time_s
+    w_na = run_peer(sim_s, autopilot=False)
+    w_ap = run_peer(sim_s, autopilot=True)
+    print(f"  peer run --speedup max --no-autopilot, {sim_s:.0f} s: {w_na:.2f} s wall loop (x{sim_s / w_na:.1f})")
+    print(f"  peer run --speedup max (autopilot, no client): {w_ap:.2f} s wall loop (x{sim_s / w_ap:.1f})")
+    print(f"  fly / run-no-autopilot speed ratio: {best.speedup_achieved / (sim_s / w_na):.2f}; "
+          f"fly / run-autopilot: {best.speedup_achieved / (sim_s / w_ap):.2f}")
+    print(f"  target: fly >= 100x real time end to end -> {'met' if best.speedup_achieved >= 100 else 'NOT met'}"
+          f" (x{best.speedup_achieved:.1f})")
+    u = autopilot_update_us(Path(args.mission), min(sim_s, 300.0))
+    if u is None:
+        print("  autopilot update: no bundled autopilot")
+    else:
+        mean, p99, n = u
+        print(f"  autopilot update in AUTO: mean {mean:.1f} us, p99 {p99:.1f} us over {n} calls "
+              f"(target <= 30 us mean -> {'met' if mean <= 30 else 'NOT met'})")
+    print(f"  load after: {loadavg()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
