@@ -41,10 +41,22 @@ from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
 
-PX4_MODES = {  # name -> (main, sub) in PX4's layout, as the vehicle reports custom_mode
-    "MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "AUTO": (4, 4), "MISSION": (4, 4),
-    "LOITER": (4, 3), "HOLD": (4, 3), "RTL": (4, 5), "LAND": (4, 6), "GUIDED": (4, 3),
-}
+#: name -> (main, sub) in PX4's layout, when the bundled autopilot's table cannot be imported
+PX4_MODES = {"MANUAL": (1, 0), "LOITER": (4, 3), "HOLD": (4, 3), "AUTO": (4, 4), "MISSION": (4, 4),
+             "RTL": (4, 5), "LAND": (4, 6), "GUIDED": (6, 0)}
+
+
+def mode_main_sub(name: str) -> tuple[int, int]:
+    """(main, sub) of a mode name, from the bundled autopilot's MODES when it is installed."""
+    try:
+        from autopilot import MODES
+
+        for m in MODES:
+            if m.name == name.upper():
+                return m.main, m.sub
+    except ImportError:
+        pass
+    return PX4_MODES[name.upper()]
 
 
 def _free_port() -> int:
@@ -171,7 +183,7 @@ class Vehicle:
 
     def set_mode(self, name: str):
         """DO_SET_MODE with the PX4-layout main/sub mode of ``name`` (AUTO, LOITER, RTL...)."""
-        main, sub = PX4_MODES[name.upper()]
+        main, sub = mode_main_sub(name)
         return self.command_long(176, 1.0, main, sub)  # MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 
     def upload_mission(self, mission, timeout: float = 20.0) -> int:
