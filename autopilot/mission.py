@@ -247,7 +247,7 @@ class MissionRunner:
         wp_r = float(self.params("WP_RADIUS"))
         lo_r = float(self.params("LOITER_RAD"))
         if has_position(it):
-            n, e = self.frame.ne(it.lat_deg, it.lon_deg)
+            n, e = self.frame.ne(it.x * 1e-7, it.y * 1e-7)
         else:
             n, e = pos_ne
         alt = item_alt_msl(it, halt)
@@ -261,7 +261,7 @@ class MissionRunner:
             r = abs(it.param3) if it.param3 != 0 else lo_r
             return Target("loiter", n, e, alt, None, r, -1 if it.param3 < 0 else 1, wp_r, it.seq)
         if cmd == NAV_RTL:
-            alt = max(alt_msl, halt + float(self.params("RTL_ALT"))) if self.params("RTL_ALT") > 0 else alt_msl
+            alt = halt + float(self.params("RTL_ALT")) if self.params("RTL_ALT") > 0 else alt_msl
             return Target("loiter", hn, he, alt, None, lo_r, 1, wp_r, it.seq)
         if cmd == NAV_LAND:
             ground = item_alt_msl(it, halt) if it.frame in ABSOLUTE_FRAMES else halt + float(it.z)
@@ -304,6 +304,10 @@ class MissionRunner:
                     self.events.reached(it.seq)
                     if cmd == NAV_RTL:
                         self.events.text("Returned home: loitering", M.MAV_SEVERITY_INFO)
+                    if cmd in (NAV_RTL, NAV_LOITER_UNLIM) and self.current >= len(self.items) - 1:
+                        self.done = True  # the last item, and it never ends: the mission is complete
+                        self.events.text("Mission complete", M.MAV_SEVERITY_INFO)
+                        self.events.complete()
                 return tg
             b = math.atan2(de, dn)
             if leg.last_bearing is not None:

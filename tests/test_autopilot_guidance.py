@@ -306,7 +306,7 @@ def test_runner_home_policy_and_rtl_altitude():
     params["MIS_HOME_ITEM"] = 1
     r2 = MissionRunner(items, fr, lambda: (0.0, 0.0, 488.0), params.__getitem__)
     r2.start(None, (0.0, 0.0), 600.0)
-    assert r2.first == 1 and r2.target().kind == "loiter" and r2.target().alt_msl_m == 600.0
+    assert r2.first == 1 and r2.target().kind == "loiter" and r2.target().alt_msl_m == 588.0  # RTL_ALT
 
 
 def test_fence_polygon_and_circle():
