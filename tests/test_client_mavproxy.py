@@ -25,7 +25,10 @@ from pathlib import Path
 import pytest
 
 if importlib.util.find_spec("MAVProxy") is None:
-    pytest.skip("MAVProxy is not installed", allow_module_level=True)
+    # CI installs the test extras: there a missing client is a broken install, not a reason to skip
+    if os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no"):
+        pytest.fail("MAVProxy is not installed, and CI is set (pip install -e '.[test]')", pytrace=False)
+    pytest.skip("MAVProxy is not installed (CI unset: skipped locally)", allow_module_level=True)
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -34,6 +37,7 @@ from pymavlink import mavutil  # noqa: E402
 from ppg_sitl.testing.sitl_vehicle import free_udp_port  # noqa: E402
 
 MISSION = Path(__file__).resolve().parent.parent / "missions" / "home-box.waypoints"
+WAIT_S = 60.0  #: wall-clock timeout of a wait for the vehicle's clock (a loaded machine)
 #: MAVProxy's default module list without terrain (it downloads SRTM tiles)
 MODULES = ("log,signing,wp,rally,fence,ftp,param,relay,tuneopt,arm,mode,calibration,rc,auxopt,misc,"
            "cmdlong,battery,output,adsb,layout")
@@ -135,13 +139,19 @@ class MavproxyProc:
 
 
 class ApiClient:
-    """A pymavlink client on the vehicle's API port, drained by a thread."""
+    """A pymavlink client on the vehicle's API port, drained by a thread.
+
+    Each message is kept with its arrival (wall) time and the vehicle's simulated time: its own
+    time_boot_ms, or for a message without one the latest stamp received before it (the vehicle
+    sends in order on one socket).  What the tests assert about time is read in simulated time;
+    wall-clock waits are timeouts only."""
 
     def __init__(self, port: int, sysid: int = 1):
         self.sysid = sysid
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=254,
                                                source_component=191, dialect="common")
         self.msgs: collections.deque = collections.deque(maxlen=20000)
+        self.sim_s = -math.inf  #: the vehicle's latest simulated time stamp received, s
         self._cond = threading.Condition()
         self._stop = False
         threading.Thread(target=self._read, daemon=True).start()
@@ -155,7 +165,10 @@ class ApiClient:
             if m is None or m.get_srcSystem() != self.sysid or m.get_type() == "BAD_DATA":
                 continue
             with self._cond:
-                self.msgs.append((time.monotonic(), m))
+                tb = getattr(m, "time_boot_ms", None)
+                if tb is not None:
+                    self.sim_s = max(self.sim_s, tb / 1000.0)
+                self.msgs.append((time.monotonic(), m, self.sim_s))
                 self._cond.notify_all()
 
     def wait(self, typ: str, timeout: float, cond=None, after: float | None = None):
@@ -164,7 +177,7 @@ class ApiClient:
         deadline = time.monotonic() + timeout
         with self._cond:
             while True:
-                for t, m in self.msgs:
+                for t, m, _ in self.msgs:
                     if t >= after and m.get_type() == typ and (cond is None or cond(m)):
                         return m
                 left = deadline - time.monotonic()
@@ -172,9 +185,26 @@ class ApiClient:
                     return None
                 self._cond.wait(min(left, 0.2))
 
-    def history(self, typ: str, t0: float, t1: float = math.inf) -> list:
+    def sim_of(self, msg) -> float:
+        """The simulated time (s) ``msg`` was received at (see the class docstring)."""
         with self._cond:
-            return [m for t, m in self.msgs if t0 <= t <= t1 and m.get_type() == typ]
+            return next(s for _, m, s in self.msgs if m is msg)
+
+    def wait_sim(self, until_s: float, timeout: float = WAIT_S) -> bool:
+        """Wait until the vehicle's clock, as received, has reached ``until_s`` simulated seconds."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while self.sim_s < until_s:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cond.wait(min(left, 0.2))
+            return True
+
+    def history(self, typ: str, s0: float, s1: float = math.inf) -> list:
+        """The ``typ`` messages received at simulated times s0..s1."""
+        with self._cond:
+            return [m for _, m, s in self.msgs if s0 <= s <= s1 and m.get_type() == typ]
 
     def get_param(self, name: str, timeout: float = 5.0):
         t = time.monotonic()
@@ -240,13 +270,13 @@ def test_param_set_echoed_and_takes_effect(rig):
     mp, api, _ = rig
     assert mp.wait(r"Received \d+ parameters", 30), _why(mp)
     assert api.wait("GLOBAL_POSITION_INT", 5)
-    t_before = time.monotonic()
-    time.sleep(1.5)
+    s_before = api.sim_s
+    assert api.wait_sim(s_before + 1.5)  # 1.5 s simulated of still air
     mark = mp.send("param set SIM_WIND_SPD 5")
     # the vehicle echoes PARAM_VALUE to every link: the API client sees the new value too
     pv = api.wait("PARAM_VALUE", 10, lambda m: m.param_id == "SIM_WIND_SPD" and m.param_value == 5.0)
     assert pv is not None, _why(mp, mark)
-    t_set = time.monotonic()
+    s_set = api.sim_of(pv)
     # MAVProxy's table, updated from the echo (its main loop may not have read it yet)
     assert mp.ask("param show SIM_WIND_SPD", r"^SIM_WIND_SPD\s+5\.0\b", 5), _why(mp, mark)
     mark = mp.send("param fetch SIM_WIND_SPD")  # a fresh read from the vehicle
@@ -255,20 +285,20 @@ def test_param_set_echoed_and_takes_effect(rig):
     assert pv is not None and pv.param_value == pytest.approx(5.0)
     # 5 m/s from the north (SIM_WIND_DIR 0) on a vehicle gliding north (home heading 0): at once
     # airspeed - groundspeed = 5 m/s of headwind, and the ground velocity falls (by 5 m/s once the
-    # glide has settled, ~10 s)
-    time.sleep(5.0)
+    # glide has settled, ~10 s): windows in simulated time
+    assert api.wait_sim(s_set + 5.0)
 
     def mean(xs):
         assert len(xs) > 3
         return sum(xs) / len(xs)
 
-    hud0, hud1 = api.history("VFR_HUD", t_before, t_set), api.history("VFR_HUD", t_set + 1.0)
+    hud0, hud1 = api.history("VFR_HUD", s_before, s_set - 0.1), api.history("VFR_HUD", s_set + 1.0)
     assert all(abs((h.heading + 180) % 360 - 180) < 30 for h in hud0 + hud1), [h.heading for h in hud1]
     head0 = mean([h.airspeed - h.groundspeed for h in hud0])
     head1 = mean([h.airspeed - h.groundspeed for h in hud1])
     assert abs(head0) < 1.0 and 3.5 < head1 < 6.5, (head0, head1)
-    dv = (mean([m.vx / 100 for m in api.history("GLOBAL_POSITION_INT", t_set + 3.0)])
-          - mean([m.vx / 100 for m in api.history("GLOBAL_POSITION_INT", t_before, t_set)]))
+    dv = (mean([m.vx / 100 for m in api.history("GLOBAL_POSITION_INT", s_set + 3.0)])
+          - mean([m.vx / 100 for m in api.history("GLOBAL_POSITION_INT", s_before, s_set - 0.1)]))
     assert -7.0 < dv < -2.0, dv
     # a refused value: MAVProxy retries, gets the old value back and says so; the vehicle tells why
     mark = mp.send("param set SIM_WIND_SPD 100")
@@ -313,9 +343,9 @@ def test_wp_load_then_wp_list_reads_back_the_same_items(rig):
     assert api.wait("MISSION_CURRENT", 3, lambda c: c.total == n)
 
 
-def _yaw_deg(api: ApiClient, t0: float, t1: float) -> list[float]:
+def _yaw_deg(api: ApiClient, s0: float, s1: float) -> list[float]:
     out = []
-    for m in api.history("ATTITUDE", t0, t1):
+    for m in api.history("ATTITUDE", s0, s1):
         y = math.degrees(m.yaw)
         if out:
             y = out[-1] + (y - out[-1] + 180.0) % 360.0 - 180.0
@@ -330,15 +360,15 @@ def test_rc_roll_turns_the_right_way(rig):
         mark = mp.send(f"rc 1 {pwm}")
         rc = api.wait("RC_CHANNELS", 5, lambda m, pwm=pwm: m.chan1_raw == pwm)
         assert rc is not None, _why(mp, mark)
-        t0 = time.monotonic()
-        time.sleep(4.0)
+        s0 = api.sim_of(rc)
+        assert api.wait_sim(s0 + 4.0)  # 4 s simulated of one brake
         so = api.wait("SERVO_OUTPUT_RAW", 3)
         left, right = so.servo1_raw, so.servo2_raw
         if sign > 0:
             assert right > 1500 and left < 1100, (left, right)  # right brake pulled
         else:
             assert left > 1500 and right < 1100, (left, right)
-        yaw = _yaw_deg(api, t0 + 0.5, time.monotonic())
+        yaw = _yaw_deg(api, s0 + 0.5, s0 + 4.0)
         assert len(yaw) > 10
         turned = yaw[-1] - yaw[0]
         assert sign * turned > 20.0, (pwm, turned)  # roll right: heading increases
@@ -353,7 +383,8 @@ def test_mode_manual_with_the_mode_map(rig):
     assert mp.wait(r"online system 1\b", 30), _why(mp)
     mark = mp.send("mode MANUAL")
     assert mp.wait(r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED", 10, mark), _why(mp, mark)
-    time.sleep(1.5)  # a heartbeat with the mode
+    assert api.wait_sim(api.sim_s + 1.5)  # a heartbeat with the mode (1 Hz simulated)
+    time.sleep(0.2)  # (and MAVProxy's main loop has read it: a pause, not a threshold)
     mark = mp.send("param show MAV_TYPE")  # any command: MAVProxy prints its prompt again
     assert mp.wait(r"^MAV_TYPE\s+28", 5, mark), _why(mp, mark)
     assert mp.prompts and mp.prompts[-1] == "MANUAL", mp.prompts[-5:]

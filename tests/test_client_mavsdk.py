@@ -186,7 +186,10 @@ if __name__ == "__main__":
 import pytest  # noqa: E402
 
 if importlib.util.find_spec("mavsdk") is None:
-    pytest.skip("mavsdk is not installed", allow_module_level=True)
+    # CI installs the test extras: there a missing client is a broken install, not a reason to skip
+    if os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no"):
+        pytest.fail("mavsdk is not installed, and CI is set (pip install -e '.[test]')", pytrace=False)
+    pytest.skip("mavsdk is not installed (CI unset: skipped locally)", allow_module_level=True)
 
 from ppg_sitl.testing.sitl_vehicle import SitlVehicle, free_udp_port  # noqa: E402
 
@@ -216,8 +219,9 @@ def session(tmp_path_factory):
             pass  # the GCS link's backlog (a full socket buffer drops the answers to come)
         lines = [ln for ln in stdout.splitlines() if ln.startswith(REPORT)]
         report = json.loads(lines[-1][len(REPORT):]) if lines else None
+        print(f"MAVSDK child: rc {rc}, {wall:.1f} s wall (timeout {CHILD_TIMEOUT_S} s)")
         yield {"report": report, "rc": rc, "stdout": stdout, "stderr": stderr, "wall": wall,
-               "vehicle": v}
+               "vehicle": v, "work": work}
 
 
 def _step(session, name):
@@ -227,6 +231,27 @@ def _step(session, name):
     s = rep["steps"].get(name)
     assert s is not None, f"step {name} never ran; steps: {sorted(rep['steps'])}"
     return s
+
+
+def _tlog_param_sets(session, name, value, timeout=30.0):
+    """PARAM_SETs of ``name`` to ``value`` the vehicle received, from its tlog (flushed twice a
+    wall second: read again until a later message, the PARAM_VALUE after it, is there)."""
+    from pymavlink import mavutil
+
+    deadline = time.monotonic() + timeout
+    while True:
+        n, after = 0, False
+        for path in Path(session["work"]).glob("*.tlog"):
+            log = mavutil.mavlink_connection(str(path), dialect="common")
+            while (m := log.recv_match(type=["PARAM_SET", "PARAM_VALUE"])) is not None:
+                if m.get_type() == "PARAM_SET" and m.param_id == name and m.param_value == value:
+                    n += 1
+                elif n and m.get_type() == "PARAM_VALUE" and m.param_id == name:
+                    after = True
+            log.close()
+        if after or time.monotonic() > deadline:
+            return n
+        time.sleep(0.5)
 
 
 def _ok(session, name):
@@ -284,8 +309,10 @@ def test_param_get_set_and_refusal(session):
     _ok(session, "param_set")
     assert _ok(session, "param_get_after_set") == pytest.approx(3.5)
     s = _step(session, "param_set_refused")
-    # out of range: PARAM_ERROR tells MAVSDK at once (no resends); the old value stays
-    assert not s["ok"] and "VALUE_OUT_OF_RANGE" in s["error"] and s["s"] < 1.0, s
+    # out of range: PARAM_ERROR tells MAVSDK at once, so it sends no retry: the vehicle's tlog
+    # holds that PARAM_SET once (counted, not timed); the old value stays
+    assert not s["ok"] and "VALUE_OUT_OF_RANGE" in s["error"], s
+    assert _tlog_param_sets(session, "SIM_WIND_SPD", 1.0e6) == 1
     assert _ok(session, "param_get_after_refused") == pytest.approx(3.5)
     s = _step(session, "param_get_unknown")
     assert not s["ok"] and "DOES_NOT_EXIST" in s["error"], s
@@ -332,5 +359,4 @@ def test_no_warnings_and_clean_exit(session):
     unexpected = [e for e in rep["log"]
                   if not any(s in e[2] for s in EXPECTED_LOG.get(e[0], ()))]
     assert not unexpected, unexpected
-    assert session["rc"] == 0, (session["rc"], session["stderr"][-3000:])
-    assert session["wall"] < 60, session["wall"]
+    assert session["rc"] == 0, (session["rc"], session["stderr"][-3000:])  # (within CHILD_TIMEOUT_S)

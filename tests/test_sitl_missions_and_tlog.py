@@ -11,7 +11,10 @@ from __future__ import annotations
 import time
 
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M
+from ppg_sitl.sitl.mavlink.missions import MissionProtocol
 from ppg_sitl.testing.sitl_vehicle import SitlVehicle
+
+WAIT_S = 60.0  # wall-clock waits are timeouts only (a loaded machine, a cold numba cache)
 
 
 def _items(n):
@@ -30,7 +33,7 @@ def test_slow_upload_in_lockstep_then_download_and_clear():
         items = _items(4)
         v.mav.mission_count_send(v.sysid, 1, len(items), 0)
         got = []
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + WAIT_S
         ack = None
         while ack is None and time.monotonic() < deadline:
             m = v.recv(["MISSION_REQUEST_INT", "MISSION_ACK"], 5)
@@ -39,6 +42,15 @@ def test_slow_upload_in_lockstep_then_download_and_clear():
                 ack = m
                 break
             time.sleep(0.3)  # a slow client: minutes of simulated time pass between items
+            # the vehicle re-requested meanwhile (every ITEM_TIMEOUT_S of wall time): answer the
+            # latest request only, as a GCS does with duplicates
+            while (r := v.conn.recv_match(type=["MISSION_REQUEST_INT", "MISSION_ACK"], blocking=False)):
+                if r.get_type() == "MISSION_ACK":
+                    ack = r
+                    break
+                m = r
+            if ack is not None:
+                break
             v.mav.mission_item_int_send(v.sysid, 1, *items[m.seq], 0)
             got.append(m.seq)
         assert ack is not None and ack.type == M.MAV_MISSION_ACCEPTED, (ack, got)
@@ -53,13 +65,21 @@ def test_slow_upload_in_lockstep_then_download_and_clear():
             assert m is not None and (m.x, m.y, m.command) == (items[i][9], items[i][10], M.MAV_CMD_NAV_WAYPOINT)
             assert abs(m.z - items[i][11]) < 1e-4
         v.mav.mission_ack_send(v.sysid, 1, M.MAV_MISSION_ACCEPTED, 0)
-        # a client that goes away mid-upload: the vehicle re-requests, then cancels; the mission stays
+        # a client that goes away mid-upload: the vehicle re-requests, then cancels; the mission stays.
+        # Counted, not timed: the re-requests until the cancel (timeouts of the link's wall clock,
+        # so a stalled process sends fewer of them, never more)
         v.mav.mission_count_send(v.sysid, 1, 2, 0)
-        reqs = v.collect(4.0, ["MISSION_REQUEST_INT", "MISSION_ACK"])
+        reqs = []
+        while (m := v.recv(["MISSION_REQUEST_INT", "MISSION_ACK"], WAIT_S)) is not None:
+            reqs.append(m)
+            if m.get_type() == "MISSION_ACK":
+                break
         seqs = [m.seq for m in reqs if m.get_type() == "MISSION_REQUEST_INT"]
         acks = [m.type for m in reqs if m.get_type() == "MISSION_ACK"]
-        assert seqs and set(seqs) == {0} and 3 <= len(seqs) <= 6
+        most = MissionProtocol.PROTOCOL_TIMEOUT_S / MissionProtocol.ITEM_TIMEOUT_S + 1
+        assert seqs and set(seqs) == {0} and 3 <= len(seqs) <= most, (len(seqs), most)
         assert acks == [M.MAV_MISSION_OPERATION_CANCELLED]
+        assert v.collect(0.5, ["MISSION_REQUEST_INT", "MISSION_ACK"]) == []  # and then silence
         v.mav.mission_request_list_send(v.sysid, 1, 0)
         assert v.recv("MISSION_COUNT", 5).count == 4
         v.mav.mission_clear_all_send(v.sysid, 1, 0)
@@ -76,16 +96,24 @@ def test_killed_vehicle_loses_at_most_a_second_of_tlog(tmp_path):
 
     with SitlVehicle("--speedup", "1", log_dir=str(tmp_path)) as v:
         assert v.wait_heartbeat() is not None
-        v.collect(3.0)
+        seen = []
+        deadline = time.monotonic() + WAIT_S
+        while (not seen or seen[-1] - seen[0] < 3000) and time.monotonic() < deadline:  # 3 s simulated
+            if (m := v.recv("ATTITUDE", 1.0)) is not None:
+                seen.append(m.time_boot_ms)
+        seen += [m.time_boot_ms for m in iter(lambda: v.conn.recv_match(type="ATTITUDE", blocking=False), None)]
         v.proc.send_signal(signal.SIGKILL)  # no clean shutdown, no final flush
-        killed_at = time.time()
-        v.proc.wait(10)
+        v.proc.wait(WAIT_S)
     log = mavutil.mavlink_connection(str(next(tmp_path.glob("*.tlog"))), dialect="development")
-    last = 0.0
+    logged = []
     n = 0
     while (m := log.recv_match()) is not None:
-        last = m._timestamp
         n += 1
-    assert n > 50
-    # real time: the tlog's simulated timestamps track the wall clock
-    assert killed_at - last < 1.0 + 0.3, killed_at - last
+        if m.get_type() == "ATTITUDE":
+            logged.append(m.time_boot_ms)
+    assert n > 50 and seen and logged
+    # what the vehicle had sent before it was killed, in its own clock: the tlog holds all but the
+    # last second of it (flushed twice a wall second; at x1 a second is a second, 0.5 s for a step
+    # that ran late).  Measured in the messages' simulated stamps, not against the wall clock.
+    assert max(seen) - max(logged) <= 1500, (max(seen), max(logged))
+    assert set(logged) >= {t for t in seen if t <= max(logged)}  # nothing lost before that

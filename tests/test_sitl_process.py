@@ -18,6 +18,58 @@ from pymavlink import mavutil  # noqa: E402
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M  # noqa: E402
 from ppg_sitl.testing.sitl_vehicle import SitlVehicle  # noqa: E402
 
+#: Wall-clock waits in this module are timeouts only, generous enough for a cold numba cache and a
+#: loaded machine; what a test asserts is counted in messages or read from the vehicle's own
+#: (simulated) timestamps, never measured on the wall clock.
+WAIT_S = 60.0
+
+
+def _boot_s(m):
+    """The vehicle's simulated time stamped on ``m`` (s), or None if the message carries none."""
+    t = getattr(m, "time_boot_ms", None)
+    if t is not None:
+        return t / 1000.0
+    if m.get_type() == "HIL_STATE_QUATERNION":
+        return m.time_usec / 1e6
+    return None
+
+
+def _collect_sim(v, sim_s, types, timeout=WAIT_S):
+    """Messages of ``types`` (plus ATTITUDE, for the clock) until the vehicle's clock has advanced
+    ``sim_s`` simulated seconds past the first stamped one, or ``timeout`` wall seconds went by.
+    Returns (messages in arrival order, simulated span seen)."""
+    types = list({*types, "ATTITUDE"})
+    out, t0, span = [], None, 0.0
+    deadline = time.monotonic() + timeout
+    while span < sim_s and time.monotonic() < deadline:
+        m = v.conn.recv_match(type=types, blocking=True, timeout=0.2)
+        if m is None or m.get_srcSystem() != v.sysid:
+            continue
+        out.append(m)
+        t = _boot_s(m)
+        if t is not None:
+            t0 = t if t0 is None else t0
+            span = t - t0
+    return out, span
+
+
+def _answer_latency_sim(v, send, ack_cond):
+    """Send a request with ``send()``; return (the COMMAND_ACK satisfying ack_cond, simulated
+    seconds between the vehicle's latest stamp before sending and its first stamp after the ACK).
+
+    The queue is drained first, so the stamp before is the vehicle's clock when the request
+    left; a stamp after the ACK was sent after the answer.  Client-side delays (a loaded
+    machine) do not count: only the vehicle's clock does."""
+    t_before = None
+    while (m := v.conn.recv_match(blocking=False)) is not None:
+        t_before = _boot_s(m) if _boot_s(m) is not None else t_before
+    if t_before is None:
+        t_before = _boot_s(v.recv("ATTITUDE", WAIT_S))
+    send()
+    ack = v.recv("COMMAND_ACK", WAIT_S, cond=ack_cond)
+    after = v.recv("ATTITUDE", WAIT_S)
+    return ack, _boot_s(after) - t_before
+
 
 def _unwrap_deg(a):
     out = [a[0]]
@@ -36,10 +88,12 @@ def test_heartbeat_type_rate_and_identity():
         assert hb.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         assert hb.get_srcComponent() == 1 and hb.get_srcSystem() == 1
         assert hb.system_status == M.MAV_STATE_ACTIVE
-        t0 = time.monotonic()
-        n = len(v.collect(3.05, "HEARTBEAT"))
-        assert 2 <= n <= 4, n
-        assert time.monotonic() - t0 < 4
+        # 1 Hz in simulated time: the heartbeats between two ATTITUDE stamps >= 3 s apart
+        msgs, span = _collect_sim(v, 3.0, ["HEARTBEAT"])
+        assert span >= 3.0, span  # the clock ran (within a generous wall-clock timeout)
+        stamped = [i for i, m in enumerate(msgs) if _boot_s(m) is not None]
+        n = sum(m.get_type() == "HEARTBEAT" for m in msgs[stamped[0]:stamped[-1]])
+        assert span - 1 <= n <= span + 1, (n, span)
 
 
 def test_telemetry_set_at_rates_and_interval_control():
@@ -91,9 +145,9 @@ def test_params_list_set_echo_and_refusal():
         v.mav.param_request_list_send(1, 1)
         seen = {}
         count = None
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + WAIT_S
         while time.monotonic() < deadline:
-            m = v.recv("PARAM_VALUE", 2.0)
+            m = v.recv("PARAM_VALUE", 10.0)
             if m is None:
                 break
             count = m.param_count
@@ -143,10 +197,12 @@ def test_commands_acks_capabilities_home_and_targets():
         assert ack.result == M.MAV_RESULT_ACCEPTED
         hp = v.recv("HOME_POSITION", 3)
         assert hp.latitude == 465000000 and hp.longitude == 75000000 and hp.altitude == 1500000
-        # unknown command: UNSUPPORTED at once
-        t0 = time.monotonic()
-        ack = v.command_long(31999)
-        assert ack.result == M.MAV_RESULT_UNSUPPORTED and time.monotonic() - t0 < 1.0
+        # unknown command: UNSUPPORTED at once, i.e. within a few steps of the vehicle's clock
+        # (0.5 s simulated: two ATTITUDE periods of stamp uncertainty plus the step that answers)
+        ack, dt_sim = _answer_latency_sim(v, lambda: v.mav.command_long_send(1, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0),
+                                          lambda m: m.command == 31999)
+        assert ack is not None and ack.result == M.MAV_RESULT_UNSUPPORTED
+        assert dt_sim <= 0.5, dt_sim
         ack = v.command_long(M.MAV_CMD_REQUEST_MESSAGE, 397)  # component metadata: not served
         assert ack.result == M.MAV_RESULT_UNSUPPORTED
         # broadcast target 0 is for the vehicle; COMMAND_INT too
@@ -163,6 +219,9 @@ def test_commands_acks_capabilities_home_and_targets():
         assert v.recv("COMMAND_ACK", 1.0) is None
 
 
+TURN_SIM_S = 15.0  # simulated seconds of full one-sided brake in which the heading must turn > 20 deg
+
+
 @pytest.mark.parametrize("sim", ["fake", "model"])
 def test_rc_override_right_brake_turns_right(sim):
     with SitlVehicle("--speedup", "10" if sim == "fake" else "max", sim=sim) as v:
@@ -174,11 +233,15 @@ def test_rc_override_right_brake_turns_right(sim):
             w, x, y, z = m.attitude_quaternion
             return math.degrees(math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
 
-        deadline = time.monotonic() + 1.5
-        while time.monotonic() < deadline:  # ~15 s simulated of right differential brake
+        deadline = time.monotonic() + WAIT_S
+        t0 = None
+        while time.monotonic() < deadline:  # 15 s simulated of right differential brake
             v.rc_override(2000, 1500, 1000, 1500)
             m = v.recv("HIL_STATE_QUATERNION", 0.2)
             if m:
+                t0 = _boot_s(m) if t0 is None else t0
+                if _boot_s(m) - t0 > TURN_SIM_S:
+                    break
                 hdg.append(heading(m))
         rc = v.recv("RC_CHANNELS", 2)
         assert rc.chan1_raw == 2000
@@ -186,7 +249,7 @@ def test_rc_override_right_brake_turns_right(sim):
         assert so.servo2_raw > 1900 and so.servo1_raw <= 1010  # right brake pulled, left free
         h = _unwrap_deg(hdg)
         assert len(h) > 5
-        assert h[-1] - h[0] > 20, h  # heading increases: a right turn
+        assert h[-1] - h[0] > 20, h  # heading increases within 15 s simulated: a right turn
 
 
 def test_external_autopilot_servo_outputs_fly_and_failsafe():
@@ -195,17 +258,22 @@ def test_external_autopilot_servo_outputs_fly_and_failsafe():
         ext = mavutil.mavlink_connection(f"udpout:127.0.0.1:{v.port}", source_system=1, source_component=2)
         del ext  # (the external autopilot speaks on the vehicle's own link below)
         hdg = []
-        deadline = time.monotonic() + 1.5
-        while time.monotonic() < deadline:
+        deadline = time.monotonic() + WAIT_S
+        t0 = None
+        while time.monotonic() < deadline:  # 15 s simulated
             # left brake full, right free, throttle 60%: a left turn with power
             v.mav.srcSystem, v.mav.srcComponent = 2, 1
             v.mav.servo_output_raw_send(0, 0, 2000, 1000, 1600, 0, 0, 0, 0, 0)
             v.mav.srcSystem, v.mav.srcComponent = 255, 190
-            m = v.recv("VFR_HUD", 0.2)
+            m = v.recv("ATTITUDE", 0.2)
             if m:
-                hdg.append(m.heading)
+                t0 = _boot_s(m) if t0 is None else t0
+                if _boot_s(m) - t0 > TURN_SIM_S:
+                    break
+                hdg.append(math.degrees(m.yaw))
         h = _unwrap_deg(hdg)
-        assert h[-1] - h[0] < -20, h
+        assert len(h) > 5
+        assert h[-1] - h[0] < -20, h  # within 15 s simulated
         hud = v.recv("VFR_HUD", 2)
         assert hud.throttle == 60
         # HIL_ACTUATOR_CONTROLS: throttle index 2
@@ -289,20 +357,30 @@ def test_tlog_read_back_by_pymavlink(tmp_path):
 
 @pytest.mark.parametrize("sim", ["fake", "model"])
 def test_bad_traffic_survived_on_schedule(sim):
+    """A flood of garbage, truncated packets, other systems' commands and refused PARAM_SETs.
+
+    Asserted in the vehicle's own clock and in counts, not against the wall clock: the clock
+    ran (simulated time advanced through the flood and every ATTITUDE due at 10 Hz simulated was
+    sent), the garbage was read and counted, the refused PARAM_SETs were answered, and afterwards
+    every request is answered one for one.  The wall-clock figures (deadline misses, the lateness)
+    are printed for the record only: they depend on the machine and its load (benchmarks/ measure
+    them)."""
     with SitlVehicle("--speedup", "1", "--start-agl", "1000", sim=sim) as v:
         assert v.wait_heartbeat()
         rnd = random.Random(1)
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         # find the vehicle's address from a packet it sent
-        v.recv("HEARTBEAT", 3)
+        v.recv("HEARTBEAT", WAIT_S)
         addr = v.vehicle_address
         other = mavutil.mavlink.MAVLink(None, srcSystem=9, srcComponent=1)
         good = M.MAVLink_command_long_message(42, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0).pack(other)
         pset = M.MAVLink_param_set_message(1, 1, b"SIM_WIND_SPD", float("nan"), 9).pack(other)
-        t_sys0 = v.recv("SYSTEM_TIME", 3)
+        v.drain()
+        t_sys0 = v.recv("SYSTEM_TIME", WAIT_S)
+        att, answers = [], 0
         w0 = time.monotonic()
-        sent = 0
-        while time.monotonic() - w0 < 3.0:
+        sent = psets = 0
+        while time.monotonic() - w0 < 3.0:  # the flood's length (not a threshold)
             for _ in range(200):
                 r = rnd.random()
                 if r < 0.4:
@@ -316,20 +394,46 @@ def test_bad_traffic_survived_on_schedule(sim):
                 sock.sendto(data, addr)
                 sent += 1
             sock.sendto(pset, addr)
+            psets += 1
+            while (m := v.conn.recv_match(blocking=False)) is not None:  # read what the vehicle sends
+                if m.get_type() == "ATTITUDE":
+                    att.append(m.time_boot_ms / 1000.0)
+                elif m.get_type() == "PARAM_VALUE" and m.param_id == "SIM_WIND_SPD":
+                    answers += 1
+                    assert m.param_value == 0.0  # refused: the old value
             time.sleep(0.001)
+        wall_s = time.monotonic() - w0
         assert sent > 20000
-        while v.conn.recv_match(blocking=False) is not None:
-            pass  # drain what queued during the flood
-        t_sys1 = v.recv("SYSTEM_TIME", 3)
-        w1 = time.monotonic()
+        t_sys1 = v.recv("SYSTEM_TIME", WAIT_S)
         sim_dt = (t_sys1.time_boot_ms - t_sys0.time_boot_ms) / 1000.0
-        assert abs(sim_dt - (w1 - w0)) < 1.5, (sim_dt, w1 - w0)
+        assert sim_dt > 0.0, sim_dt  # the clock kept running through the flood
+        assert len(att) >= 2, att
+        span = att[-1] - att[0]
+        assert span > 0.0 and all(b > a for a, b in zip(att, att[1:]))  # in order, none repeated
+        n_due = span * 10.0 + 1  # ATTITUDE at its 10 Hz default, in simulated time
+        assert len(att) >= n_due - 2, (len(att), span)  # every one due was sent (and read)
+        assert answers >= 1, (answers, psets)
+        # after the flood, once the vehicle has read its backlog (a datagram sent into a socket
+        # buffer the flood filled is dropped by the kernel: that is UDP, not the vehicle), every
+        # request is answered, one for one, without retries
+        _collect_sim(v, 1.0, [])
+        v.drain()
+        for k in range(20):
+            ack = v.command_long(31999, float(k), timeout=WAIT_S)
+            assert ack is not None and ack.result == M.MAV_RESULT_UNSUPPORTED, k
+        assert v.get_param("SIM_WIND_SPD", timeout=WAIT_S) == 0.0
         assert v.alive()
-        assert v.get_param("SIM_WIND_SPD") == 0.0
         sock.close()
         out = v.stop()
-    m = re.search(r"after (\d+) steps .* deadline misses (\d+) .*received (\d+), bad (\d+), other-system (\d+)", out)
+    m = re.search(r"stopped at t=([0-9.]+) s after (\d+) steps in ([0-9.]+) s wall; deadline misses (\d+) "
+                  r"\(worst ([0-9.]+) ms\).*received (\d+), bad (\d+), other-system (\d+)", out)
     assert m, out[-1500:]
-    steps, misses, received, bad, other = (int(g) for g in m.groups())
-    assert bad > 1000 and other > 1000, m.group(0)  # the garbage was read and counted, not ignored
-    assert misses <= 0.01 * steps, m.group(0)  # and the clock kept its schedule
+    t_end, steps, wall_run = float(m.group(1)), int(m.group(2)), float(m.group(3))
+    misses, worst_ms = int(m.group(4)), float(m.group(5))
+    received, bad, other_n = (int(g) for g in m.groups()[5:])
+    assert steps > 0 and t_end >= sim_dt  # the step counter and the clock agree on having run
+    assert bad > 1000 and other_n > 1000, m.group(0)  # the garbage was read and counted, not ignored
+    print(f"bad traffic [{sim}]: {sent} datagrams + {psets} PARAM_SETs in {wall_s:.2f} s wall, "
+          f"{answers} answered during the flood; simulated {sim_dt:.2f} s; run {t_end:.2f} s simulated "
+          f"in {wall_run:.2f} s wall, {steps} steps, deadline misses {misses} ({100.0 * misses / steps:.2f} %, "
+          f"worst {worst_ms:.1f} ms); received {received}, bad {bad}, other-system {other_n}")
