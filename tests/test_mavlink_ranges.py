@@ -257,3 +257,13 @@ def test_a_resent_previous_item_gets_the_request_again_and_others_are_ignored(ve
     out = arrive(p, _wp(2, 474000000, 85000000))
     assert out[-1].get_type() == "MISSION_ACK" and out[-1].type == M.MAV_MISSION_ACCEPTED
     assert [i.seq for i in p.missions.items()] == [0, 1, 2]
+
+
+@pytest.mark.parametrize("iv", [-1, 2e6, 1e9])
+def test_heartbeat_cannot_be_silenced(vehicle, iv):
+    p = vehicle
+    result, _ = command(p, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_HEARTBEAT, iv)
+    assert result == M.MAV_RESULT_DENIED
+    assert p.streams.interval_us(M.MAVLINK_MSG_ID_HEARTBEAT) == 1000000
+    result, _ = command(p, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_HEARTBEAT, 5e5)
+    assert result == M.MAV_RESULT_ACCEPTED

@@ -11,7 +11,8 @@ Every parameter that ends up in an integer field is checked before a command
 is accepted (a message id must be a whole number that fits MESSAGE_INTERVAL's
 uint16, an interval must fit its int32 microseconds, a home altitude must fit
 HOME_POSITION's int32 millimetres with room for GLOBAL_POSITION_INT's
-relative altitude): anything else is DENIED and changes nothing.
+relative altitude): anything else is DENIED and changes nothing.  HEARTBEAT
+cannot be turned off or slowed below 1 Hz.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_M
 FLIGHT_SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255  #: 0.1.0, FIRMWARE_VERSION_TYPE_OFFICIAL
 HOME_ALT_RANGE_M = (-1000.0, 20000.0)  #: a home below the Dead Sea or above any runway is refused
 INTERVAL_ID_MAX = 65535  #: MESSAGE_INTERVAL.message_id is a uint16
+HEARTBEAT_MAX_INTERVAL_US = 1e6  #: HEARTBEAT never slower than 1 Hz (MAVSDK drops a link after ~3 s)
 
 
 class VehicleCommands:
@@ -68,6 +70,8 @@ class VehicleCommands:
         mid, iv = whole(cmd.p(1), 0, MSG_ID_MAX), cmd.p(2)
         if mid is None or not math.isfinite(iv) or iv > INT32_MAX:
             return M.MAV_RESULT_DENIED  # an interval GET_MESSAGE_INTERVAL could not report
+        if mid == M.MAVLINK_MSG_ID_HEARTBEAT and (iv < 0 or iv > HEARTBEAT_MAX_INTERVAL_US):
+            return M.MAV_RESULT_DENIED  # a silent vehicle is a lost link for every GCS
         return M.MAV_RESULT_ACCEPTED if self.p.streams.set_interval_us(mid, iv, self.p.t) else M.MAV_RESULT_DENIED
 
     def _cmd_get_interval(self, cmd):

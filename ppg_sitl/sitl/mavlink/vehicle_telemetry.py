@@ -3,9 +3,10 @@
 One method per message id (see ``ENCODERS``); each returns a pymavlink
 message or None (nothing to say: no autopilot output, a stopped vehicle's
 state).  They read the vehicle process (its simulation's :class:`Truth` and
-sensors, the input mixer, the modes, the links) and never change it, except
-that encoding HIGHRES_IMU takes an IMU sample and keeps it as the process's
-latest (what an autopilot would have read).
+sensors, the input mixer, the modes, the links) and never change it; they
+never draw a sensor sample either: HIGHRES_IMU and HIL_SENSOR report the
+latest IMU sample of the process's sensor schedule, GPS_RAW_INT and HIL_GPS
+its latest fix (:mod:`ppg_sitl.sitl.sensing`).
 
 Numbers are made safe for the wire: every float that may be non-finite goes
 through :func:`fin`, every scaled integer through :func:`i16` / :func:`u16`,
@@ -238,7 +239,7 @@ class VehicleTelemetry:
         w = [fin(x) for x in n.wind_ned_m_s.tolist()]
         s = fin(n.wind_sigma_m_s) if math.isfinite(n.wind_sigma_m_s) else math.nan
         return M.MAVLink_wind_cov_message(int(self.p.t * 1e6), w[0], w[1], w[2], s * s, math.nan,
-                                          fin(n.alt_msl_m), fin(n.pos_sigma_m), math.nan)
+                                          fin(n.alt_msl_m), fin(n.pos_sigma_m), 0.0)  # 0 = unknown
 
     # --- flight state -------------------------------------------------------------
     # numpy arrays become lists of Python floats first: scalar arithmetic on them is several
@@ -297,18 +298,24 @@ class VehicleTelemetry:
                                          int(math.degrees(float(tr.euler_p[2])) % 360.0) % 360, thr,
                                          tr.alt_msl_m, -v[2])
 
-    def _imu_fields(self, tr) -> tuple:
-        s = self.p.imu_sample = self.p.sim.sensors.imu(tr)
-        a, g, mg = s.accel, s.gyro, s.mag
-        return (int(s.time_usec), a[0], a[1], a[2], g[0], g[1], g[2], mg[0], mg[1], mg[2], s.abs_pressure_hPa,
-                s.diff_pressure_hPa, s.pressure_alt_m, s.temperature_C, 0x1FFF, 0)
+    def _imu_fields(self) -> tuple | None:
+        """The latest IMU sample of the sensor schedule (reporting never draws a new one)."""
+        s = self.p.imu_sample
+        if s is None:
+            return None
+        a, g, mg = s.accel.tolist(), s.gyro.tolist(), s.mag.tolist()
+        return (int(s.time_usec), fin(a[0]), fin(a[1]), fin(a[2]), fin(g[0]), fin(g[1]), fin(g[2]), fin(mg[0]),
+                fin(mg[1]), fin(mg[2]), fin(s.abs_pressure_hPa), fin(s.diff_pressure_hPa), fin(s.pressure_alt_m),
+                fin(s.temperature_C), 0x1FFF, 0)
 
     def highres_imu(self, tr):
-        return M.MAVLink_highres_imu_message(*self._imu_fields(tr))
+        f = self._imu_fields()
+        return None if f is None else M.MAVLink_highres_imu_message(*f)
 
     def hil_sensor(self, tr):
         """The IMU as PX4's simulator interface sends it (off by default; for an external autopilot)."""
-        return M.MAVLink_hil_sensor_message(*self._imu_fields(tr))
+        f = self._imu_fields()
+        return None if f is None else M.MAVLink_hil_sensor_message(*f)
 
     def hil_gps(self, tr):
         """The latest GPS fix in PX4's simulator form (off by default)."""

@@ -1,0 +1,449 @@
+"""Fuzz the real vehicle process (`ppg-sitl run`, the model sim, the bundled autopilot) over MAVLink.
+
+Seeded and bounded.  The vehicle gets, in a shuffled stream:
+
+* every message type of the dialect, several times, with adversarial fields: NaN, +-inf,
+  +-FLT_MAX, denormals, integer type extremes, random printable strings, and target
+  system/component ours, broadcast (0) or someone else's;
+* every message type again as raw frames (valid CRC) whose payload is random bytes (any float
+  bit pattern, truncated payloads), targets set to ours or broadcast;
+* every MAV_CMD of the enum as COMMAND_LONG and COMMAND_INT with extreme parameter sets
+  (all NaN, all +-inf, all +-FLT_MAX, zeros, -1, random mixes; int32 extremes in x/y);
+* PARAM_SET of every parameter with a NaN, an infinity or +-FLT_MAX (all must be refused);
+* garbage datagrams (no magic byte, bad CRC, truncated frames).
+
+Afterwards the vehicle must be alive and must not have logged an exception from any handler
+(it runs with --verbose: a handler that raises is logged "message ... raised", a failing
+command "command N failed", a failing encoder "encoding N failed"); every message it sent must
+decode, with every float field finite (a MISSION_ITEM_INT echoes the uploaded params: the NaN
+"unset" value stays NaN); every addressed COMMAND_LONG/COMMAND_INT must have had its COMMAND_ACK;
+it must answer PARAM_REQUEST_LIST with every parameter, unchanged; and a mission upload and
+download must round-trip.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import re
+import struct
+import subprocess
+import sys
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+from pymavlink import mavutil
+
+from ppg_sitl.sitl.mavlink.dialect import mavlink as M
+from ppg_sitl.sitl.mavlink.dialect import new_codec
+from ppg_sitl.sitl.mavlink.fastpack import FLT_MAX, crc16
+from ppg_sitl.testing.sitl_vehicle import free_udp_port
+
+NAN, INF = float("nan"), float("inf")
+DENORMAL = 1.4e-45
+FLOATS = [NAN, INF, -INF, FLT_MAX, -FLT_MAX, 0.0, -0.0, DENORMAL, -1.0, 1e9, 3.4e38, -3.4e38]
+DOUBLES = FLOATS + [1e300, -1e300, 5e-324]
+INTS = {"uint8_t": (0, 2**8 - 1), "int8_t": (-2**7, 2**7 - 1), "uint16_t": (0, 2**16 - 1),
+        "int16_t": (-2**15, 2**15 - 1), "uint32_t": (0, 2**32 - 1), "int32_t": (-2**31, 2**31 - 1),
+        "uint64_t": (0, 2**64 - 1), "int64_t": (-2**63, 2**63 - 1)}
+SIZES = {"char": 1, "uint8_t": 1, "int8_t": 1, "uint16_t": 2, "int16_t": 2, "uint32_t": 4, "int32_t": 4,
+         "float": 4, "uint64_t": 8, "int64_t": 8, "double": 8}
+SYSID = 1
+TARGET_SYS = [SYSID, SYSID, SYSID, 0, 2, 255]
+TARGET_COMP = [1, 1, 0, 190, 255]
+MESSAGE_CLASSES = sorted(set(M.mavlink_map.values()), key=lambda c: c.id)
+COMMANDS = sorted(k for k, v in M.enums["MAV_CMD"].items() if not v.name.endswith("ENUM_END"))
+#: not fuzzed with a key: a SETUP_SIGNING addressed to the vehicle turns signing on, after which
+#: it rightly ignores every unsigned packet (the checks after the fuzz); it goes to other systems
+SIGNING_OTHERS_ONLY = {M.MAVLINK_MSG_ID_SETUP_SIGNING}
+
+
+# ---------------------------------------------------------------------------- generators
+def _scalar(rnd: random.Random, typ: str):
+    if typ in INTS:
+        lo, hi = INTS[typ]
+        return rnd.choice([lo, hi, 0, lo + 1, hi - 1, rnd.randint(lo, hi)])
+    if typ == "float":
+        return rnd.choice(FLOATS + [rnd.uniform(-1e6, 1e6)])
+    return rnd.choice(DOUBLES + [rnd.uniform(-1e12, 1e12)])
+
+
+def adversarial_message(cls, rnd: random.Random):
+    """An instance of ``cls`` (every field an adversarial but packable value)."""
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
+    args = []
+    for name, typ in zip(cls.fieldnames, cls.fieldtypes):
+        n = lengths[name]
+        if name == "target_system" and cls.id not in SIGNING_OTHERS_ONLY:
+            args.append(rnd.choice(TARGET_SYS))
+        elif name == "target_system":
+            args.append(rnd.choice([2, 255]))
+        elif name == "target_component":
+            args.append(rnd.choice(TARGET_COMP))
+        elif typ == "char":
+            k = rnd.randint(0, n)
+            args.append(bytes(rnd.randrange(32, 127) for _ in range(k)))
+        elif n:
+            args.append([_scalar(rnd, typ) for _ in range(n)])
+        else:
+            args.append(_scalar(rnd, typ))
+    return cls(*args)
+
+
+def raw_frame(cls, payload: bytes, seq: int, sysid: int = 255, compid: int = 190) -> bytes:
+    """A MAVLink 2 frame of message ``cls`` around ``payload`` (any bytes) with a valid CRC."""
+    n = len(payload)
+    head = struct.pack("<BBBBBBBHB", 0xFD, n, 0, 0, seq & 0xFF, sysid, compid, cls.id & 0xFFFF, cls.id >> 16)
+    crc = crc16(head[1:] + payload + bytes([cls.crc_extra]))
+    return head + payload + struct.pack("<H", crc)
+
+
+def random_payload(cls, rnd: random.Random) -> bytes:
+    """Random bytes in every field (any float bit pattern), targets ours or broadcast, and
+    sometimes truncated (MAVLink 2 zero-fills a short payload)."""
+    types = dict(zip(cls.fieldnames, cls.fieldtypes))
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
+    out = bytearray()
+    for name in cls.ordered_fieldnames:
+        size = SIZES[types[name]] * max(1, lengths[name])
+        if name == "target_system" and cls.id not in SIGNING_OTHERS_ONLY:
+            out += bytes([rnd.choice([SYSID, 0])])
+        elif name == "target_component":
+            out += bytes([rnd.choice([1, 0])])
+        else:
+            out += bytes(rnd.randrange(256) for _ in range(size))
+    if rnd.random() < 0.3:
+        out = out[:rnd.randint(1, len(out))]
+    return bytes(out)
+
+
+def param_sets(rnd: random.Random) -> list[list[float]]:
+    sets = [[NAN] * 7, [INF] * 7, [-INF] * 7, [FLT_MAX] * 7, [-FLT_MAX] * 7, [0.0] * 7, [-1.0] * 7,
+            [1.0, 21196.0, NAN, INF, 47.4, 8.5, 3.4e38], [1.0, 0.0, 0.0, 0.0, 47.4, 8.5, 3.4e38]]
+    sets += [[rnd.choice(FLOATS + [1.0, 2.0, 4.0, 33.0, 512.0]) for _ in range(7)] for _ in range(3)]
+    return sets
+
+
+def command_messages(rnd: random.Random) -> list:
+    out = []
+    for cmd in COMMANDS:
+        for ps in param_sets(rnd):
+            ts, tc = rnd.choice([(SYSID, 1), (SYSID, 1), (0, 0), (SYSID, 0), (3, 1)])
+            out.append(M.MAVLink_command_long_message(ts, tc, cmd, rnd.choice([0, 1, 255]), *ps))
+            x = rnd.choice([-2**31, 2**31 - 1, 0, 474000000, rnd.randint(-2**31, 2**31 - 1)])
+            y = rnd.choice([-2**31, 2**31 - 1, 0, 85000000])
+            out.append(M.MAVLink_command_int_message(ts, tc, rnd.randrange(256), cmd, 0, 0, *ps[:4], x, y,
+                                                     ps[6]))
+    return out
+
+
+def garbage(rnd: random.Random, good: bytes) -> list[bytes]:
+    return [bytes(rnd.randrange(256) for _ in range(rnd.randint(1, 300))),
+            b"\xfd" + bytes(rnd.randrange(256) for _ in range(rnd.randint(0, 280))),
+            good[:rnd.randint(1, len(good) - 1)],
+            good[:-1] + bytes([good[-1] ^ 0xFF]),
+            b"\xfe" + bytes(rnd.randrange(256) for _ in range(rnd.randint(0, 270)))]
+
+
+# ---------------------------------------------------------------------------- the vehicle
+#: `ppg-sitl run --verbose` with numba's own debug chatter off (a cold cache compiles for minutes)
+_LAUNCH = ("import logging, sys; logging.getLogger('numba').setLevel(logging.WARNING); "
+           "from ppg_sitl.cli import main; sys.exit(main(sys.argv[1:]))")
+
+
+class Vehicle:
+    """`ppg-sitl run` (model sim, bundled autopilot, --verbose) sending to our UDP port; its log
+    goes to a file (a pipe nobody reads would block it)."""
+
+    def __init__(self, log_path, *args: str):
+        self.port = free_udp_port()
+        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}", source_system=255,
+                                               source_component=190, dialect="development")
+        cmd = [sys.executable, "-c", _LAUNCH, "run", "--gcs-port", str(self.port), "--api-port", "0",
+               "--no-tlog", "--verbose", "--start-agl", "1500", *args]
+        self.log_path = log_path
+        self._log = open(log_path, "w")  # noqa: SIM115
+        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, text=True)
+        self.received: list = []
+
+    def pump(self, timeout: float = 0.0) -> list:
+        """Everything the vehicle sent since the last call (kept in ``received``)."""
+        got = []
+        deadline = time.monotonic() + timeout
+        while True:
+            m = self.conn.recv_match(blocking=timeout > 0, timeout=max(0.0, deadline - time.monotonic()))
+            if m is None:
+                if time.monotonic() >= deadline:
+                    break
+                continue
+            got.append(m)
+            if timeout > 0 and time.monotonic() >= deadline:
+                break
+        self.received.extend(got)
+        return got
+
+    def wait(self, typ: str, timeout: float, cond=lambda m: True):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for m in self.pump(0.05):
+                if m.get_type() == typ and m.get_srcSystem() == SYSID and cond(m):
+                    return m
+            if self.proc.poll() is not None:
+                return None
+        return None
+
+    def send_raw(self, data: bytes) -> None:
+        clients = getattr(self.conn, "clients", None)
+        addr = next(iter(clients)) if clients else getattr(self.conn, "last_address", None)
+        if addr is not None:
+            self.conn.port.sendto(data, addr)
+
+    def stop(self) -> str:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+        try:
+            self.proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self._log.close()
+        self.conn.close()
+        with open(self.log_path, errors="replace") as f:
+            return f.read()
+
+
+def all_params(v: Vehicle, timeout: float = 20.0) -> dict[str, float] | None:
+    """PARAM_REQUEST_LIST, then missing indices by PARAM_REQUEST_READ, as QGC does."""
+    v.pump()
+    v.conn.mav.param_request_list_send(SYSID, 1)
+    got: dict[int, tuple[str, float]] = {}
+    count = None
+    deadline = time.monotonic() + timeout
+    last_new = time.monotonic()
+    while time.monotonic() < deadline:
+        for m in v.pump(0.1):
+            if m.get_type() == "PARAM_VALUE" and m.get_srcSystem() == SYSID:
+                count = m.param_count
+                if m.param_index not in got:
+                    last_new = time.monotonic()
+                got[m.param_index] = (m.param_id, m.param_value)
+        if count is not None and len(got) >= count:
+            return dict(got.values())
+        if count is not None and time.monotonic() - last_new > 1.0:
+            for i in range(count):
+                if i not in got:
+                    v.conn.mav.param_request_read_send(SYSID, 1, b"", i)
+            last_new = time.monotonic()
+    return None
+
+
+def round_trip_mission(v: Vehicle, n: int = 5) -> list | None:
+    mav = v.conn.mav
+    items = [(i, 6, 16, 0, 1, 0.0, 10.0, 0.0, NAN, 465000000 + 997 * i, 75000000 - 13 * i, 120.0 + i)
+             for i in range(n)]
+    mav.mission_count_send(SYSID, 1, n, 0)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        m = v.wait("MISSION_REQUEST_INT", 2.0)
+        if m is None:
+            mav.mission_count_send(SYSID, 1, n, 0)
+            continue
+        it = items[m.seq]
+        mav.mission_item_int_send(SYSID, 1, *it, 0)
+        if m.seq == n - 1:
+            ack = v.wait("MISSION_ACK", 2.0)
+            if ack is not None and ack.type == M.MAV_MISSION_ACCEPTED:
+                break
+    mav.mission_request_list_send(SYSID, 1, 0)
+    mc = v.wait("MISSION_COUNT", 5.0, lambda m: m.mission_type == 0)
+    if mc is None or mc.count != n:
+        return None
+    got = []
+    for seq in range(n):
+        mav.mission_request_int_send(SYSID, 1, seq, 0)
+        it = v.wait("MISSION_ITEM_INT", 5.0, lambda m, s=seq: m.seq == s)
+        if it is None:
+            return None
+        got.append((it.seq, it.frame, it.command, it.x, it.y, it.z))
+    mav.mission_ack_send(SYSID, 1, M.MAV_MISSION_ACCEPTED, 0)
+    return got == [(i[0], i[1], i[2], i[9], i[10], i[11]) for i in items] or got
+
+
+def nan_means_unknown() -> set[tuple[str, str]]:
+    """(message, field) whose 'unknown' value is NaN in the dialect's XML (invalid="NaN")."""
+    import pymavlink
+
+    out = set()
+    root = Path(pymavlink.__file__).parent / "dialects" / "v20"
+    for name in ("common.xml", "development.xml", "standard.xml", "minimal.xml"):
+        path = root / name
+        if not path.exists():
+            continue
+        for msg in ET.parse(path).getroot().iter("message"):
+            for f in msg.iter("field"):
+                if "nan" in f.get("invalid", "").lower():
+                    out.add((msg.get("name"), f.get("name")))
+    return out
+
+
+NAN_OK = None
+
+
+def nonfinite_fields(m) -> list[str]:
+    """Float fields that are NaN or infinite where the dialect does not say NaN means unknown."""
+    global NAN_OK
+    if NAN_OK is None:
+        NAN_OK = nan_means_unknown()
+    bad = []
+    typ = m.get_type()
+    echo = typ == "MISSION_ITEM_INT"  # params echo the upload; NaN = unset
+    for name, val in m.to_dict().items():
+        vals = val if isinstance(val, list) else [val]
+        for x in vals:
+            if isinstance(x, float) and not math.isfinite(x):
+                if (echo and name in ("param1", "param2", "param3", "param4")) or (
+                        math.isnan(x) and (typ, name) in NAN_OK):
+                    continue
+                bad.append(f"{typ}.{name}={x}")
+    return bad
+
+
+#: what the process logs when a handler, a command or an encoder raised, or Python itself
+ERRORS = re.compile(r"ppg_sitl\S*: (message \S+ raised|command \d+ failed|encoding \d+ failed"
+                    r"|gps sample failed)|^Traceback|^\w*Error: ")
+
+
+def settle(v: Vehicle, quiet_s: float = 3.0, most_s: float = 120.0) -> None:
+    """Pump until no COMMAND_ACK came for ``quiet_s`` (the vehicle has worked through its queue)."""
+    t0 = last = time.monotonic()
+    while time.monotonic() - t0 < most_s and v.proc.poll() is None:
+        if any(m.get_type() == "COMMAND_ACK" for m in v.pump(0.25)):
+            last = time.monotonic()
+        if time.monotonic() - last > quiet_s:
+            return
+
+
+def run_fuzz(log_path, seed: int, variants: int, raw_variants: int, extra_args: tuple = ()) -> dict:
+    rnd = random.Random(seed)
+    v = Vehicle(log_path, "--seed", str(seed), *extra_args)
+    report: dict = {}
+    t_start = time.monotonic()
+    try:
+        hb = v.wait("HEARTBEAT", 120.0)
+        assert hb is not None, v.stop()
+        # warm: numba compiles some kernels at their first call (autopilot, sensors), which can
+        # stall a loaded machine for many seconds; fuzz a vehicle that has flown 3 s already
+        warm = v.wait("SYSTEM_TIME", 240.0, lambda m: m.time_boot_ms >= 3000)
+        assert warm is not None, "the vehicle never reached t = 3 s"
+        report["warm_s"] = round(time.monotonic() - t_start, 1)
+        before = all_params(v, 60.0)
+        assert before is not None, "no full parameter list before the fuzz"
+        codec = new_codec(255, 190)
+        frames: list[tuple[str, bytes]] = []
+        for cls in MESSAGE_CLASSES:
+            for _ in range(variants):
+                msg = adversarial_message(cls, rnd)
+                frames.append((cls.name, msg.pack(codec)))
+            for _ in range(raw_variants):
+                frames.append((cls.name + "/raw", raw_frame(cls, random_payload(cls, rnd), rnd.randrange(256))))
+        cmds = command_messages(rnd)
+        for m in cmds:
+            frames.append((m.get_type(), m.pack(codec)))
+        for name in before:
+            for val in (NAN, INF, -INF, FLT_MAX, -FLT_MAX):
+                frames.append(("PARAM_SET", M.MAVLink_param_set_message(SYSID, 1, name.encode(), val,
+                                                                         M.MAV_PARAM_TYPE_REAL32).pack(codec)))
+        good = frames[0][1]
+        for _ in range(200):
+            for g in garbage(rnd, good):
+                frames.append(("garbage", g))
+        rnd.shuffle(frames)
+        addressed = {}  # command id -> how many sent to us (broadcast or our id, component 0 or 1)
+        for m in cmds:
+            if m.target_system in (0, SYSID) and m.target_component in (0, 1):
+                addressed[m.command] = addressed.get(m.command, 0) + 1
+        t0 = time.monotonic()
+        for i, (_, data) in enumerate(frames):
+            v.send_raw(data)
+            if i % 16 == 15:
+                v.pump(0.004)  # ~3000 datagrams/s; what the vehicle sends is drained meanwhile
+        report["sent"] = len(frames)
+        report["send_s"] = round(time.monotonic() - t0, 1)
+        settle(v)  # the queue drains; late ACKs arrive
+        report["settle_s"] = round(time.monotonic() - t0, 1)
+        assert v.proc.poll() is None, "the vehicle exited during the fuzz:\n" + v.stop()[-4000:]
+        acks: dict[int, int] = {}
+        for m in v.received:
+            if m.get_type() == "COMMAND_ACK":
+                acks[m.command] = acks.get(m.command, 0) + 1
+        report["unanswered"] = {c: n - acks.get(c, 0) for c, n in addressed.items() if acks.get(c, 0) < n}
+        # the vehicle still serves everything
+        hb = v.wait("HEARTBEAT", 30.0)
+        report["heartbeat"] = hb is not None
+        after = all_params(v, 60.0)
+        report["params_answered"] = after is not None
+        report["params_changed"] = sorted(k for k in before if after is not None
+                                          and not (after.get(k) == before[k]))
+        report["mission"] = round_trip_mission(v)
+        report["alive"] = v.proc.poll() is None
+        report["total_s"] = round(time.monotonic() - t_start, 1)
+        report["bad_data"] = sum(1 for m in v.received if m.get_type() == "BAD_DATA")
+        report["nonfinite"] = sorted({b for m in v.received for b in nonfinite_fields(m)})
+        report["received"] = len(v.received)
+        report["types_received"] = len({m.get_type() for m in v.received})
+    finally:
+        out = v.stop()
+    report["errors"] = [ln for ln in out.splitlines() if ERRORS.search(ln)][:40]
+    report["status"] = [ln for ln in out.splitlines() if "stopped" in ln or "Simulation failed" in ln][:5]
+    return report
+
+
+def check(report: dict) -> None:
+    assert report["alive"], report
+    assert report["heartbeat"], report
+    assert report["errors"] == [], report["errors"]
+    assert report["nonfinite"] == [], report["nonfinite"]
+    assert report["bad_data"] == 0, report
+    assert report["unanswered"] == {}, report["unanswered"]
+    assert report["params_answered"], report
+    # DO_FENCE_ENABLE p1 = 0 is a legitimate FENCE_ENABLE = 0 (its default); nothing else may move
+    assert set(report["params_changed"]) <= {"FENCE_ENABLE"}, report["params_changed"]
+    assert report["mission"] is True, report["mission"]
+
+
+def test_fuzz_every_message_and_command(tmp_path, record_property):
+    """The CI run: every message type 3 times typed + 2 times raw, every command 12 x 2 ways."""
+    report = run_fuzz(tmp_path / "vehicle.log", seed=1, variants=3, raw_variants=2)
+    record_property("fuzz", {k: report[k] for k in ("sent", "send_s", "received")})
+    check(report)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [2, 3, 4])
+def test_fuzz_longer_runs(tmp_path, seed):
+    report = run_fuzz(tmp_path / "vehicle.log", seed=seed, variants=10, raw_variants=10)
+    check(report)
+
+
+@pytest.mark.slow
+def test_fuzz_without_autopilot(tmp_path):
+    report = run_fuzz(tmp_path / "vehicle.log", seed=7, variants=6, raw_variants=6,
+                      extra_args=("--no-autopilot",))
+    check(report)
+
+
+def test_raw_frames_are_what_pymavlink_parses():
+    """The generator's raw frames are valid MAVLink 2 (else the fuzz would test only the CRC)."""
+    rnd = random.Random(0)
+    parser = new_codec(1, 1)
+    n = 0
+    for cls in MESSAGE_CLASSES:
+        data = raw_frame(cls, random_payload(cls, rnd), 7)
+        try:
+            msgs = parser.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - pymavlink may refuse a random payload (e.g. char decoding)
+            msgs = []
+        n += sum(1 for m in msgs if m.get_type() == cls.name)
+    assert n >= 0.9 * len(MESSAGE_CLASSES)
