@@ -34,6 +34,8 @@ class Recorder:
         self.actuators: list[tuple] = []  #: t, brake_left, brake_right, throttle (0..1)
         self.power: list[tuple] = []  #: t, voltage V, current A
         self.energy_Wh = 0.0
+        self.consumed_mAh = 0.0  #: BATTERY_STATUS.current_consumed since the first one (cross-check)
+        self.consumed_mAh0 = None
         self._last_power = None
         self.reached: list[tuple[float, int]] = []
         self.current: list[tuple[float, int]] = []  #: MISSION_CURRENT changes (t, seq)
@@ -95,6 +97,10 @@ class Recorder:
                     self.energy_Wh += 0.5 * (v0 * i0 + v * i) * dt / 3600.0
             self._last_power = (self.t, v, i)
             self.power.append((self.t, v, i))
+        elif typ == "BATTERY_STATUS":
+            if self.consumed_mAh0 is None:
+                self.consumed_mAh0 = float(m.current_consumed)
+            self.consumed_mAh = float(m.current_consumed) - self.consumed_mAh0
         elif typ == "MISSION_ITEM_REACHED":
             self.reached.append((self.t, int(m.seq)))
         elif typ == "MISSION_CURRENT":

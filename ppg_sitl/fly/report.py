@@ -57,6 +57,7 @@ class Report:
     max_cross_track_all_m: float
     max_altitude_error_m: float
     energy_Wh: float
+    battery_consumed_mAh: float = 0.0  #: the battery monitor's own count over the flight
     arm_result: str = ""
     auto_result: str = ""
     seed: int = 0
@@ -154,6 +155,7 @@ def build_report(m: Mission, rec: Recorder, truth_csv=None, speedup=math.inf, se
         speedup_achieved=float(sim_time / rec.flight_wall_s) if rec.flight_wall_s > 0 else math.nan,
         max_cross_track_m=math.nan, rms_cross_track_m=math.nan, max_cross_track_all_m=math.nan,
         max_altitude_error_m=math.nan, energy_Wh=float(rec.energy_Wh),
+        battery_consumed_mAh=float(rec.consumed_mAh),
         arm_result=_result(rec.arm_result), auto_result=_result(rec.auto_result), seed=int(seed),
         speedup="max" if not math.isfinite(speedup) else f"{speedup:g}",
         params=dict(params or {}), wind=wind, reached=[[round(t, 3), s] for t, s in rec.reached],
