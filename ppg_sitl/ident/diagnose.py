@@ -1,0 +1,353 @@
+"""``ppg-sitl diagnose``: replay a log, show what is wrong, name the cause, measure the gain.
+
+1. Every gap-free segment is replayed with the nominal model (see :mod:`.replay`).
+2. Each effect of the library that the channels present can see is fitted on the
+   training part (the first ``TRAIN_FRACTION`` of every segment) and judged on the
+   held-out rest.  The cost is the noise-weighted sum of squared residuals, each
+   channel's noise estimated from the log itself.
+3. Evidence for a candidate (all on held-out data):
+   ``score = (J_nominal - J_candidate) / inflation - k ln(n)``, a held-out BIC
+   difference with the sample count corrected for the residual's autocorrelation;
+   plus parameter significance (some parameter > SIG_MIN sigma from its nominal
+   value) and the gain landing in the effect's signature channels (at least
+   SIGNATURE_SHARE of it).  A cause is named only when all three hold and no other
+   candidate explains the held-out data about equally well (then ``ambiguous``,
+   naming those candidates and the absent channel that would separate them, if any).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ppg_sitl.ident import effects as fx
+from ppg_sitl.ident import stats
+from ppg_sitl.ident.fit import Problem, fit_batch
+from ppg_sitl.ident.logs import Log
+from ppg_sitl.ident.replay import KCOL, Replay
+
+TRAIN_FRACTION = 0.6
+SCORE_MIN = 30.0
+SIG_MIN = 4.0
+SIGNATURE_SHARE = 0.5
+BAD_RESIDUAL = 1e3
+GRID_S = 30.0
+
+
+@dataclass
+class Candidate:
+    name: str
+    params: tuple
+    x: np.ndarray
+    sigma: np.ndarray
+    nominal: np.ndarray
+    J_train: float = math.inf
+    J_held: float = math.inf
+    J_held_ch: dict = field(default_factory=dict)
+    score: float = -math.inf
+    significance: float = 0.0
+    signature_share: float = 0.0
+    inflation: float = 1.0
+    strong: bool = False
+    corr: np.ndarray | None = None
+    flat: list = field(default_factory=list)
+    note: str = ""
+    iterations: int = 0
+
+    def summary(self) -> dict:
+        return {"name": self.name, "score": float(self.score),
+                "held_out_cost": float(self.J_held), "significance": float(self.significance),
+                "signature_share": float(self.signature_share), "strong": bool(self.strong),
+                "parameters": {p: {"value": float(v), "sigma": float(s)}
+                               for p, v, s in zip(self.params, self.x, self.sigma)},
+                **({"note": self.note} if self.note else {})}
+
+
+@dataclass
+class Diagnosis:
+    cause: str
+    candidates: list
+    parameters: dict
+    gain: dict
+    stats_before: dict
+    stats_after: dict
+    notes: list
+    J_nominal: float
+    n_held: int
+    overlay: str | None = None
+    separating: str = ""
+    best: Candidate | None = None
+    series: dict = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        return {"cause": self.cause, "candidates": [c.summary() for c in self.candidates],
+                "parameters": self.parameters, "gain": self.gain, "overlay": self.overlay,
+                "notes": self.notes, **({"separating": self.separating} if self.separating else {})}
+
+
+class _Data:
+    """The segments' replays and their train / held-out row masks."""
+
+    def __init__(self, model, log: Log, window_s: float, sub: int = 1):
+        self.model = model
+        self.log = log
+        self.reps = [Replay(model, log.slice(a, b), window_s=window_s, sub=sub) for a, b in log.segments]
+        self.channels = self.reps[0].channels
+        self.train, self.held = [], []
+        for rp in self.reps:
+            cut = int(TRAIN_FRACTION * rp.n)
+            m = np.zeros(rp.n, bool)
+            m[:cut] = True
+            self.train.append(m)
+            self.held.append(~m)
+        self.nominal = fx.nominal_variant(model, log.brake_rate)
+        self.nominal_out = [rp.run([self.nominal])[0][0] for rp in self.reps]
+
+    def residuals(self, outs, variant):
+        return [rp.residual(rp.predict(o, variant)) for rp, o in zip(self.reps, outs)]
+
+    def weighted(self, res, part) -> np.ndarray:
+        vecs = []
+        for rp, r, m in zip(self.reps, res, part):
+            w = r[m] / rp.sigma
+            ok = rp.mask[m]
+            w = np.clip(np.where(np.isfinite(w), w, BAD_RESIDUAL), -BAD_RESIDUAL, BAD_RESIDUAL)
+            vecs.append(w.T[ok.T])  # channel by channel (for the autocorrelation)
+        return np.concatenate(vecs)
+
+    def cost_by_channel(self, res, part) -> dict:
+        out = {}
+        for j, ch in enumerate(self.channels):
+            s = 0.0
+            for rp, r, m in zip(self.reps, res, part):
+                w = r[m, j] / rp.sigma[j]
+                ok = rp.mask[m, j]
+                w = np.clip(np.where(np.isfinite(w), w, BAD_RESIDUAL), -BAD_RESIDUAL, BAD_RESIDUAL)[ok]
+                s += float(w @ w)
+            out[ch] = s
+        return out
+
+
+def _variant(data: _Data, effect, x) -> fx.Variant:
+    v = data.nominal.copy()
+    effect.apply(v, np.asarray(x, float))
+    return v
+
+
+def _evaluate_factory(data: _Data, effs, part):
+    """Weighted residuals on ``part`` (the training rows: a prefix of every segment)."""
+    stops = [int(np.nonzero(m)[0][-1]) + 1 if m.any() else 0 for m in part]
+
+    def evaluate(points):
+        res_all = [None] * len(points)
+        sim_idx = [i for i, (pi, _) in enumerate(points) if effs[pi].simulate]
+        variants = [_variant(data, effs[pi], x) for pi, x in points]
+        outs_by_seg = []
+        if sim_idx:
+            for rp, stop in zip(data.reps, stops):
+                o, _ = rp.run([variants[i] for i in sim_idx], stop=stop)
+                outs_by_seg.append(o)
+        pos = {i: k for k, i in enumerate(sim_idx)}
+        for i in range(len(points)):
+            if i in pos:
+                outs = [o[pos[i]] for o in outs_by_seg]
+            else:
+                outs = data.nominal_out
+            res = data.residuals(outs, variants[i])
+            res_all[i] = data.weighted(res, part)
+        return res_all
+    return evaluate
+
+
+def _global_stage(problems, effs, model, evaluate, bar, keep: int = 1) -> None:
+    """Coarse grid over each effect's parameters (one batch, on the first GRID_S of the training
+    rows); the best points seed the fits."""
+    pts, owner = [], []
+    for pi, e in enumerate(effs):
+        for x in e.grid(model):
+            pts.append((pi, np.asarray(x, float)))
+            owner.append(pi)
+    if not pts:
+        return
+    res = evaluate(pts)
+    for pi, p in enumerate(problems):
+        cs = sorted(((float(r @ r), k) for k, (o, r) in enumerate(zip(owner, res)) if o == pi))
+        best = [pts[k][1] for _, k in cs[:keep]]
+        if best:
+            p.x0 = best[0]
+            p.starts = best[1:]
+    if bar is not None:
+        bar.update(1)
+
+
+def _series_stats(data: _Data, res, part) -> dict:
+    """Per-channel statistics over the rows of ``part`` (segments concatenated)."""
+    out = {}
+    fs = 1.0 / data.reps[0].dt
+    for j, ch in enumerate(data.channels):
+        ys, yh = [], []
+        for rp, r, m in zip(data.reps, res, part):
+            y = rp.Y[m, j]
+            ys.append(y)
+            yh.append(y - r[m, j])
+        y, yhat = np.concatenate(ys), np.concatenate(yh)
+        inputs = None
+        if len(data.reps) == 1:
+            U = data.reps[0].U[part[0]]
+            inputs = {"delta_e": U[:, 1] + U[:, 2], "delta_r": U[:, 2] - U[:, 1], "thrust": U[:, 0]}
+        out[ch] = stats.channel_stats(y, yhat, fs, inputs)
+    return out
+
+
+def _separating_channel(data: _Data, a: Candidate, b: Candidate, effs_by_name) -> str:
+    """The absent channel in which the two fitted candidates differ most (relative to noise)."""
+    absent = [c for c in KCOL if c not in data.channels and c != "baro_alt_m"]
+    if not absent:
+        return ""
+    outs = []
+    for c in (a, b):
+        e = effs_by_name[c.name]
+        v = _variant(data, e, c.x)
+        o = data.reps[0].run([v])[0][0] if e.simulate else data.nominal_out[0]
+        outs.append(o)
+    from ppg_sitl.ident.synth import NOISE
+
+    best, name = 0.0, ""
+    for ch in absent:
+        j = KCOL[ch]
+        d = outs[0][:, j] - outs[1][:, j]
+        if ch in ("north_m", "east_m", "down_m"):
+            d = d - d[0]
+        key = ch if ch in NOISE else ch[:4] if ch.startswith("gyro") else ch[:3]
+        z = float(np.sqrt(np.nanmean(d * d))) / NOISE.get(key, 1.0)
+        if z > best:
+            best, name = z, ch
+    return name if best > 3.0 else ""
+
+
+def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float = 30.0,
+             max_iter: int = 12, progress: bool = False, sub: int = 1) -> Diagnosis:
+    notes = list(log.notes)
+    data = _Data(model, log, window_s, sub)
+    present = data.channels
+    res0 = data.residuals(data.nominal_out, data.nominal)
+    J0_ch = data.cost_by_channel(res0, data.held)
+    J0 = sum(J0_ch.values())
+    n_held = int(sum(int(rp.mask[m].sum()) for rp, m in zip(data.reps, data.held)))
+    effs = []
+    for name in effects or list(fx.LIBRARY):
+        e = fx.get(name)
+        if getattr(e, "stochastic", False):
+            continue
+        if not e.visible(present):
+            need = " or ".join("+".join(s) for s in e.needs)
+            notes.append(f"{name}: not identifiable from the channels present (needs {need})")
+            continue
+        effs.append(e)
+    problems = []
+    for e in effs:
+        x0 = e.nominal(model)
+        lo, hi = e.bounds(model)
+        problems.append(Problem(e.name, x0.astype(float), lo, hi, e.step(model), x0.astype(float),
+                                e.prior_scale(model)))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=max_iter + 1, desc="fitting", unit="it", leave=False)
+    evaluate = _evaluate_factory(data, effs, data.train)
+    first = [m & (np.arange(len(m)) < int(GRID_S / rp.dt)) for m, rp in zip(data.train, data.reps)]
+    _global_stage(problems, effs, model, _evaluate_factory(data, effs, first), bar)
+    fit_batch(problems, evaluate, max_iter=max_iter,
+              progress=(lambda n: bar.update(1)) if bar is not None else None,
+              inflation=stats.inflation)
+    if bar is not None:
+        bar.close()
+    # judge on held-out data
+    final_pts = [(i, p.x) for i, p in enumerate(problems)]
+    variants = [_variant(data, effs[pi], x) for pi, x in final_pts]
+    sim_idx = [i for i, e in enumerate(effs) if e.simulate]
+    outs_seg = [rp.run([variants[i] for i in sim_idx])[0] if sim_idx else None for rp in data.reps]
+    cands, res_by = [], {}
+    k_ln = math.log(max(n_held, 2))
+    for i, (e, p) in enumerate(zip(effs, problems)):
+        outs = ([o[sim_idx.index(i)] for o in outs_seg] if e.simulate else data.nominal_out)
+        res = data.residuals(outs, variants[i])
+        res_by[e.name] = (res, outs)
+        Jc = data.cost_by_channel(res, data.held)
+        Jh = sum(Jc.values())
+        w = data.weighted(res, data.held)
+        infl = stats.inflation(w)
+        gain_ch = {ch: J0_ch[ch] - Jc[ch] for ch in J0_ch}
+        pos = sum(max(g, 0.0) for g in gain_ch.values())
+        share = (sum(max(gain_ch[ch], 0.0) for ch in e.signature if ch in gain_ch) / pos) if pos > 0 else 0.0
+        nom = e.nominal(model)
+        sig = float(np.max(np.abs(p.x - nom) / np.maximum(p.sigma, 1e-300))) if len(p.x) else 0.0
+        c = Candidate(e.name, e.params, p.x, p.sigma, nom, p.cost, Jh, Jc,
+                      (J0 - Jh) / infl - len(p.x) * k_ln, sig, share, infl, corr=p.corr, flat=p.flat)
+        c.iterations = p.iterations
+        c.strong = c.score > SCORE_MIN and c.significance > SIG_MIN and c.signature_share >= SIGNATURE_SHARE
+        if p.flat:
+            c.note = f"{len(p.flat)} flat direction(s) in the parameters"
+        cands.append(c)
+    cands.sort(key=lambda c: -c.score)
+    cause, separating = "none", ""
+    best = cands[0] if cands and cands[0].strong else None
+    if cands and not cands[0].strong and cands[0].score > SCORE_MIN:
+        c = cands[0]
+        why = [w for w, bad in (("no parameter is significant", c.significance <= SIG_MIN),
+                                ("the gain is not in its signature channels",
+                                 c.signature_share < SIGNATURE_SHARE)) if bad]
+        notes.append(f"best candidate {c.name}: not named, {' and '.join(why)}")
+    if best is not None:
+        # as good: the held-out cost difference is not significant (BIC scale, autocorrelation-corrected)
+        twins = [c for c in cands if c is not best and c.score > SCORE_MIN
+                 and (c.J_held - best.J_held) / max(c.inflation, best.inflation)
+                 < SCORE_MIN + k_ln * (len(c.x) + len(best.x))]
+        if twins:
+            cause = "ambiguous"
+            names = ", ".join([best.name] + [c.name for c in twins])
+            by_name = {e.name: e for e in effs}
+            sep = [_separating_channel(data, best, c, by_name) for c in twins]
+            sep = [s for s in sep if s]
+            if sep:
+                separating = (f"{names} explain the held-out data equally well with the channels present; "
+                              f"the channel {sep[0]} would separate them")
+            else:
+                separating = (f"{names} explain the held-out data equally well; no channel of the log "
+                              "format separates them with these inputs: a richer excitation would")
+            notes.append(separating)
+        else:
+            cause = best.name
+    elif J0 > n_held * 1.5 and cands and cands[0].score > SCORE_MIN:
+        notes.append(f"a discrepancy remains (held-out cost {J0 / max(n_held, 1):.3g} per sample, 1 for noise) "
+                     f"that no effect explains with strong evidence (best: {cands[0].name})")
+    elif J0 > n_held * 1.5:
+        notes.append(f"a discrepancy remains (held-out cost {J0 / max(n_held, 1):.3g} per sample, 1 for "
+                     "noise) that no effect of the library explains")
+    show = best if best is not None else None
+    stats_before = _series_stats(data, res0, data.held)
+    stats_after, gain, params = {}, {}, {}
+    series = {"t": [rp.t for rp in data.reps], "Y": [rp.Y for rp in data.reps], "channels": present,
+              "nominal": [rp.Y - r for rp, r in zip(data.reps, res0)], "held": data.held}
+    if show is not None:
+        res1, _ = res_by[show.name]
+        stats_after = _series_stats(data, res1, data.held)
+        series["extended"] = [rp.Y - r for rp, r in zip(data.reps, res1)]
+        for ch in present:
+            b, a = stats_before.get(ch, {}), stats_after.get(ch, {})
+            if not b:
+                continue
+            j = present.index(ch)
+            s2 = float(np.mean([rp.sigma[j] for rp in data.reps])) ** 2
+            den = b["rms"] ** 2 - s2
+            frac = (b["rms"] ** 2 - a["rms"] ** 2) / den if den > 0 else 0.0
+            gain[ch] = {"rms_before": b["rms"], "rms_after": a["rms"],
+                        "fraction_explained": float(np.clip(frac, -1.0, 1.0)),
+                        "theil_before": b["theil"]["U"], "theil_after": a["theil"]["U"],
+                        "whiteness_p_before": b["whiteness_p"], "whiteness_p_after": a["whiteness_p"]}
+        params = {p: {"value": float(v), "sigma": float(s)} for p, v, s in zip(show.params, show.x, show.sigma)}
+    return Diagnosis(cause, cands, params, gain, stats_before, stats_after, notes, J0, n_held,
+                     separating=separating, best=show, series=series)

@@ -1,0 +1,386 @@
+"""The library of model extensions the diagnosis can name, each with its parameters and signature.
+
+Every effect implements the :class:`Effect` protocol: a name, parameter names with
+bounds, nominal values (the paper's model) and prior scales, the channels where it
+shows (its signature), the channels without which it cannot be seen at all, and
+``apply``, which writes parameter values into a :class:`Variant` (the packed
+vehicle, the compiled replay's extension vector, the wind, the gust scale and an
+output transform for sensor errors).
+
+Effects whose ``simulate`` is False change only the sensor outputs, so the
+diagnosis fits them on the nominal replay without re-running the model.
+
+Seams for later work: ``relative_roll`` (a canopy-payload roll DOF, ``k_roll``,
+``c_roll``) needs the 9-DOF dynamics; it registers here once that model exists
+(add a class with ``simulate = True`` whose ``apply`` selects it through the Variant).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from ppg_sitl.model import packing as pk
+
+# replay extension-vector slots (mirror ppg_sitl.ident.kernel, kept here to avoid importing it)
+XP_BRAKE_TAU, XP_MOTOR_TAU, XP_THR_OFFSET, XP_THR_ANGLE = 0, 1, 2, 3
+XP_MOTOR_STATIC, XP_MOTOR_V0, XP_MOTOR_SPOOL_TAU, XP_BRAKE_RATE, XP_GUST = 4, 5, 6, 7, 8
+N_XP = 9
+
+IMU_CH = ("gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z")
+
+
+@dataclass
+class Variant:
+    """One model variant to replay: what an effect may change."""
+
+    P: np.ndarray
+    xp: np.ndarray
+    wind: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    gyro_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    acc_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    imu_rot: np.ndarray = field(default_factory=lambda: np.eye(3))  #: payload -> IMU axes
+
+    def copy(self) -> Variant:
+        return Variant(self.P.copy(), self.xp.copy(), self.wind.copy(), self.gyro_bias.copy(),
+                       self.acc_bias.copy(), self.imu_rot.copy())
+
+
+def nominal_variant(model, brake_rate: float = 0.0) -> Variant:
+    xp = np.zeros(N_XP)
+    m = model.vehicle.motor
+    xp[XP_MOTOR_STATIC] = m.static_thrust_N
+    xp[XP_MOTOR_V0] = m.zero_thrust_airspeed_m_s
+    xp[XP_MOTOR_SPOOL_TAU] = m.time_constant_s
+    xp[XP_BRAKE_RATE] = brake_rate
+    return Variant(model.P.copy(), xp)
+
+
+@runtime_checkable
+class Effect(Protocol):
+    name: str
+    params: tuple[str, ...]
+    simulate: bool          #: True: changes the dynamics (needs a replay); False: sensor outputs only
+    signature: tuple[str, ...]
+    needs: tuple[tuple[str, ...], ...]  #: any one of these channel sets must be present
+
+    def nominal(self, model) -> np.ndarray: ...
+    def bounds(self, model) -> tuple[np.ndarray, np.ndarray]: ...
+    def prior_scale(self, model) -> np.ndarray: ...
+    def step(self, model) -> np.ndarray: ...
+    def apply(self, v: Variant, values: np.ndarray) -> None: ...
+    def random(self, model, rng) -> dict[str, float]: ...
+
+
+class _Base:
+    name = ""
+    params: tuple[str, ...] = ()
+    simulate = True
+    signature: tuple[str, ...] = IMU_CH
+    needs: tuple[tuple[str, ...], ...] = (IMU_CH,)
+    description = ""
+
+    def nominal(self, model) -> np.ndarray:
+        return np.zeros(len(self.params))
+
+    def step(self, model) -> np.ndarray:
+        return 1e-3 * np.maximum(self.prior_scale(model), 1e-6)
+
+    def prior_scale(self, model) -> np.ndarray:
+        return np.ones(len(self.params))
+
+    def bounds(self, model):
+        n = len(self.params)
+        return np.full(n, -np.inf), np.full(n, np.inf)
+
+    def grid(self, model) -> list:
+        """Start points of the global stage (empty: start at the nominal values)."""
+        return []
+
+    def visible(self, present) -> bool:
+        return any(all(c in present for c in s) for s in self.needs)
+
+
+class Wind(_Base):
+    name = "wind"
+    params = ("wind_n_m_s", "wind_e_m_s", "wind_d_m_s")
+    signature = ("vn", "ve", "vd", "airspeed", "north_m", "east_m", "down_m", "baro_alt_m")
+    needs = (("vn", "ve", "airspeed"), ("north_m", "east_m", "airspeed"))
+    description = "steady wind (velocity of the air, NED)"
+
+    def prior_scale(self, model):
+        return np.array([5.0, 5.0, 1.0])
+
+    def step(self, model):
+        return np.array([0.005, 0.005, 0.002])
+
+    def bounds(self, model):
+        return np.array([-20.0, -20.0, -3.0]), np.array([20.0, 20.0, 3.0])
+
+    def apply(self, v, x):
+        v.wind = v.wind + np.asarray(x, float)
+
+    def random(self, model, rng):
+        s, d = rng.uniform(2.0, 6.0), rng.uniform(0, 2 * math.pi)
+        return {"wind_n_m_s": -s * math.cos(d), "wind_e_m_s": -s * math.sin(d), "wind_d_m_s": 0.0}
+
+
+class Turbulence(_Base):
+    """Dryden-like gusts: only their statistics are identifiable (see the diagnosis)."""
+
+    name = "turbulence"
+    params = ("sigma_m_s", "length_m")
+    signature = IMU_CH + ("airspeed",)
+    description = "random gusts (sigma, length scale)"
+    stochastic = True
+
+    def nominal(self, model):
+        return np.array([0.0, 50.0])
+
+    def prior_scale(self, model):
+        return np.array([1.0, 50.0])
+
+    def bounds(self, model):
+        return np.array([0.0, 5.0]), np.array([5.0, 500.0])
+
+    def apply(self, v, x):
+        v.xp[XP_GUST] = float(x[0])
+
+    def random(self, model, rng):
+        return {"sigma_m_s": rng.uniform(0.5, 1.5), "length_m": rng.uniform(30.0, 100.0)}
+
+
+class ActuatorLag(_Base):
+    name = "actuator_lag"
+    params = ("brake_tau_s", "motor_tau_s")
+    signature = IMU_CH + ("roll", "pitch", "yaw")
+    description = "first-order lag between the logged and the applied inputs"
+
+    def prior_scale(self, model):
+        return np.array([0.2, 0.5])
+
+    def step(self, model):
+        return np.array([0.002, 0.004])
+
+    def bounds(self, model):
+        return np.array([0.0, 0.0]), np.array([2.0, 5.0])
+
+    def grid(self, model):
+        return [(b, m) for b in (0.0, 0.1, 0.2, 0.35, 0.6) for m in (0.0, 0.4, 1.0)]
+
+    def apply(self, v, x):
+        v.xp[XP_BRAKE_TAU] += max(float(x[0]), 0.0)
+        v.xp[XP_MOTOR_TAU] += max(float(x[1]), 0.0)
+
+    def random(self, model, rng):
+        return {"brake_tau_s": rng.uniform(0.15, 0.5), "motor_tau_s": rng.uniform(0.3, 1.0)}
+
+
+class ImuBias(_Base):
+    name = "imu_bias"
+    params = ("gyro_bias_x", "gyro_bias_y", "gyro_bias_z", "acc_bias_x", "acc_bias_y", "acc_bias_z")
+    simulate = False
+    description = "constant gyro and accelerometer biases"
+
+    def prior_scale(self, model):
+        return np.array([0.01, 0.01, 0.01, 0.2, 0.2, 0.2])
+
+    def apply(self, v, x):
+        v.gyro_bias = v.gyro_bias + np.asarray(x[0:3], float)
+        v.acc_bias = v.acc_bias + np.asarray(x[3:6], float)
+
+    def random(self, model, rng):
+        g = rng.uniform(0.005, 0.02, 3) * rng.choice([-1, 1], 3)
+        a = rng.uniform(0.1, 0.4, 3) * rng.choice([-1, 1], 3)
+        return dict(zip(self.params, [*g, *a]))
+
+
+def rot_xyz_deg(roll, pitch, yaw) -> np.ndarray:
+    """Payload -> IMU axes for an IMU mounted rotated by (roll, pitch, yaw) deg, 3-2-1."""
+    from ppg_sitl.model.frames import C_bn
+
+    return C_bn(math.radians(roll), math.radians(pitch), math.radians(yaw))
+
+
+class ImuMisalignment(_Base):
+    name = "imu_misalignment"
+    params = ("roll_deg", "pitch_deg", "yaw_deg")
+    simulate = False
+    description = "IMU axes rotated from the payload axes"
+
+    def prior_scale(self, model):
+        return np.array([3.0, 3.0, 3.0])
+
+    def step(self, model):
+        return np.array([0.01, 0.01, 0.01])
+
+    def bounds(self, model):
+        return np.full(3, -20.0), np.full(3, 20.0)
+
+    def apply(self, v, x):
+        v.imu_rot = rot_xyz_deg(*x) @ v.imu_rot
+
+    def random(self, model, rng):
+        return dict(zip(self.params, rng.uniform(1.5, 4.0, 3) * rng.choice([-1, 1], 3)))
+
+
+class ThrustLine(_Base):
+    name = "thrust_line"
+    params = ("offset_m", "angle_deg")
+    signature = ("gyro_y", "acc_x", "acc_z", "pitch")
+    description = "thrust line below the payload CG by offset_m, tilted up by angle_deg"
+
+    def prior_scale(self, model):
+        return np.array([0.2, 5.0])
+
+    def step(self, model):
+        return np.array([0.001, 0.02])
+
+    def bounds(self, model):
+        return np.array([-1.0, -30.0]), np.array([1.0, 30.0])
+
+    def grid(self, model):
+        return [(o, a) for o in (-0.3, -0.1, 0.0, 0.1, 0.3) for a in (-10.0, -4.0, 0.0, 4.0, 10.0)]
+
+    def apply(self, v, x):
+        v.xp[XP_THR_OFFSET] += float(x[0])
+        v.xp[XP_THR_ANGLE] += math.radians(float(x[1]))
+
+    def random(self, model, rng):
+        return {"offset_m": rng.uniform(0.15, 0.4) * rng.choice([-1, 1]),
+                "angle_deg": rng.uniform(5.0, 12.0) * rng.choice([-1, 1])}
+
+
+class MassError(_Base):
+    name = "mass_error"
+    params = ("payload_mass_kg", "payload_inertia_scale")
+    signature = IMU_CH + ("vd", "airspeed", "pitch")
+    description = "payload mass and inertia other than the vehicle file's"
+
+    def nominal(self, model):
+        return np.array([model.P[pk.M_P], 1.0])
+
+    def prior_scale(self, model):
+        return np.array([0.2 * model.P[pk.M_P], 0.3])
+
+    def step(self, model):
+        return np.array([0.02, 0.001])
+
+    def bounds(self, model):
+        m = model.P[pk.M_P]
+        return np.array([0.3 * m, 0.2]), np.array([3.0 * m, 5.0])
+
+    def grid(self, model):
+        m = model.P[pk.M_P]
+        return [(m * f, s) for f in (0.8, 0.9, 1.0, 1.1, 1.2, 1.3) for s in (0.5, 0.75, 1.0, 1.5, 2.0, 2.6)]
+
+    def apply(self, v, x):
+        v.P[pk.M_P] = float(x[0])
+        v.P[pk.J_P:pk.J_P + 9] = v.P[pk.J_P:pk.J_P + 9] * float(x[1])
+
+    def random(self, model, rng):
+        m = model.P[pk.M_P]
+        return {"payload_mass_kg": m * rng.uniform(1.15, 1.35), "payload_inertia_scale": rng.uniform(1.5, 2.5)}
+
+
+class LineTwist(_Base):
+    name = "line_twist"
+    params = ("k", "c")
+    signature = ("gyro_z", "gyro_x", "acc_y", "yaw", "roll")
+    description = "relative-yaw spring and damper of the suspension lines (eq. 28)"
+
+    def nominal(self, model):
+        return np.array([model.P[pk.K_YAW], model.P[pk.C_YAW]])
+
+    def prior_scale(self, model):
+        return np.array([0.5 * model.P[pk.K_YAW], 0.5 * model.P[pk.C_YAW]])
+
+    def step(self, model):
+        return np.array([1e-4 * model.P[pk.K_YAW], 1e-4 * model.P[pk.C_YAW]])
+
+    def bounds(self, model):
+        return np.array([0.05 * model.P[pk.K_YAW], 0.05 * model.P[pk.C_YAW]]), \
+            np.array([10.0 * model.P[pk.K_YAW], 10.0 * model.P[pk.C_YAW]])
+
+    def grid(self, model):
+        k, c = model.P[pk.K_YAW], model.P[pk.C_YAW]
+        return [(k * a, c * b) for a in (0.3, 0.5, 0.7, 1.0, 1.5, 2.5) for b in (0.5, 1.0, 2.0, 3.0, 5.0)]
+
+    def apply(self, v, x):
+        v.P[pk.K_YAW] = float(x[0])
+        v.P[pk.C_YAW] = float(x[1])
+
+    def random(self, model, rng):
+        return {"k": model.P[pk.K_YAW] * rng.uniform(0.4, 0.6), "c": model.P[pk.C_YAW] * rng.uniform(2.0, 3.0)}
+
+
+class ApparentMassScale(_Base):
+    name = "apparent_mass"
+    params = ("scale",)
+    signature = IMU_CH
+    description = "apparent (added) mass of the canopy scaled"
+
+    def nominal(self, model):
+        return np.array([1.0])
+
+    def prior_scale(self, model):
+        return np.array([0.5])
+
+    def step(self, model):
+        return np.array([0.001])
+
+    def bounds(self, model):
+        return np.array([0.1]), np.array([4.0])
+
+    def grid(self, model):
+        return [(s,) for s in (0.4, 0.6, 0.8, 1.0, 1.3, 1.6, 2.0, 2.5)]
+
+    def apply(self, v, x):
+        v.P[pk.A_AM:pk.A_AM + 36] = v.P[pk.A_AM:pk.A_AM + 36] * float(x[0])
+
+    def random(self, model, rng):
+        return {"scale": rng.choice([rng.uniform(0.4, 0.6), rng.uniform(1.6, 2.0)])}
+
+
+LIBRARY: dict[str, Effect] = {e.name: e for e in (
+    Wind(), Turbulence(), ActuatorLag(), ImuBias(), ImuMisalignment(), ThrustLine(), MassError(),
+    LineTwist(), ApparentMassScale())}
+
+
+def get(name: str) -> Effect:
+    if name not in LIBRARY:
+        raise ValueError(f"unknown effect {name!r} (known: {', '.join(LIBRARY)})")
+    return LIBRARY[name]
+
+
+def values_of(effect: Effect, model, given: dict[str, float]) -> np.ndarray:
+    """Parameter vector from a (partial) mapping; unnamed parameters take their nominal values."""
+    x = effect.nominal(model).astype(float).copy()
+    for k, val in given.items():
+        if k not in effect.params:
+            raise ValueError(f"{effect.name} has no parameter {k!r} (its parameters: "
+                             f"{', '.join(effect.params)})")
+        x[effect.params.index(k)] = float(val)
+    return x
+
+
+def parse_hide(text: str) -> tuple[str, dict[str, float]]:
+    """``EFFECT[:PARAM=VALUE,...]`` -> (name, {param: value})."""
+    name, _, rest = text.partition(":")
+    name = name.strip()
+    vals = {}
+    if rest.strip():
+        for item in rest.split(","):
+            k, eq, val = item.partition("=")
+            if not eq:
+                raise ValueError(f"--hide {text!r}: expected PARAM=VALUE, got {item!r}")
+            try:
+                vals[k.strip()] = float(val)
+            except ValueError:
+                raise ValueError(f"--hide {text!r}: {val!r} is not a number") from None
+            if not math.isfinite(vals[k.strip()]):
+                raise ValueError(f"--hide {text!r}: {k.strip()} must be finite")
+    return name, vals

@@ -1,0 +1,280 @@
+"""Replay a logged segment through model variants and compare in the measured channels.
+
+Output error: each variant starts from an initial condition estimated from the log
+(the variant's own steady glide at the logged initial inputs, turned to the measured
+heading and placed at the measured position, with the wind added to the inertial
+velocity) and is then driven open loop by the logged inputs.  Open loop, heading and
+position drift without bound, so the replay runs in shooting windows
+(``window_s``): at the start of every window after the first, each variant's heading
+and position are re-anchored on the measured ones (its other states carry on).  All
+variants are stepped together in the compiled batch replay.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+
+from ppg_sitl.analysis.trim import TrimError, trim_glide
+from ppg_sitl.ident.effects import (
+    XP_MOTOR_STATIC,
+    XP_MOTOR_V0,
+    XP_THR_ANGLE,
+    XP_THR_OFFSET,
+    Variant,
+)
+from ppg_sitl.ident.logs import CHANNELS, Log
+from ppg_sitl.model import packing as pk
+from ppg_sitl.model.dynamics import IPSPC, ITHPC
+from ppg_sitl.model.frames import C_bn, T_pc
+from ppg_sitl.model.payload import payload_kinematics
+
+#: kernel output column of each log channel (baro_alt_m is derived from down)
+KCOL = {"gyro_x": 0, "gyro_y": 1, "gyro_z": 2, "acc_x": 3, "acc_y": 4, "acc_z": 5,
+        "roll": 6, "pitch": 7, "yaw": 8, "north_m": 9, "east_m": 10, "down_m": 11,
+        "vn": 12, "ve": 13, "vd": 14, "airspeed": 15, "baro_alt_m": 11}
+ANGLES = ("roll", "pitch", "yaw")
+#: channels re-anchored at every shooting window: compared after their window's mean offset
+#: the re-anchoring at a window's start averages the errors over this much of the previous window
+ANCHOR_S = 2.0
+ANCHORED = ("yaw", "north_m", "east_m", "down_m", "baro_alt_m")
+#: floor of each channel's noise estimate (quantisation, e.g. MAVLink's cm/s)
+NOISE_FLOOR = {"gyro": 2e-4, "acc": 2e-3, "roll": 5e-4, "pitch": 5e-4, "yaw": 5e-4, "north_m": 0.02,
+               "east_m": 0.02, "down_m": 0.02, "vn": 0.01, "ve": 0.01, "vd": 0.01, "airspeed": 0.01,
+               "baro_alt_m": 0.02}
+
+
+def _floor(ch: str) -> float:
+    return NOISE_FLOOR.get(ch, NOISE_FLOOR.get(ch[:3] if ch[:3] in ("acc",) else ch[:4], 1e-3))
+
+
+def noise_sigma(y: np.ndarray, ch: str) -> float:
+    """White-noise level of a channel from its second differences (robust, MAD)."""
+    v = y[np.isfinite(y)]
+    if len(v) < 8:
+        return _floor(ch)
+    d2 = v[2:] - 2.0 * v[1:-1] + v[:-2]
+    if ch == "yaw":
+        d2 = (d2 + math.pi) % (2 * math.pi) - math.pi
+    s = 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / math.sqrt(6.0)
+    return max(s, _floor(ch))
+
+
+def wrap(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class Replay:
+    """One gap-free segment of a log, ready to be replayed by many variants."""
+
+    def __init__(self, model, log: Log, window_s: float = 30.0, sub: int = 1):
+        from ppg_sitl.ident import kernel  # compiled on first use
+
+        self._k = kernel
+        self.model = model
+        self.log = log
+        self.t = log.t
+        self.n = len(log.t)
+        self.dt = float(log.dt) if log.dt > 0 else float(np.median(np.diff(log.t)))
+        self.sub = max(1, int(sub))
+        self.h = self.dt / self.sub
+        self.U = np.ascontiguousarray(log.inputs, dtype=float)
+        self.channels = [c for c in CHANNELS if c in log.channels and np.isfinite(log.channels[c]).any()]
+        self.Y = np.column_stack([log.channels[c] for c in self.channels])
+        self.mask = np.isfinite(self.Y)
+        self.sigma = np.array([noise_sigma(log.channels[c], c) for c in self.channels])
+        w = max(1, int(round(window_s / self.dt)))
+        self.windows = [(a, min(a + w, self.n)) for a in range(0, self.n, w)]
+        if len(self.windows) > 1 and self.windows[-1][1] - self.windows[-1][0] < w // 3:
+            a, _ = self.windows.pop()
+            self.windows[-1] = (self.windows[-1][0], self.n)
+        self.rho_env = model.env(log.alt0_m)
+        self._trim_cache: dict = {}
+
+    # --- initial condition ----------------------------------------------------------
+    def _measured(self, ch, i, span=50):
+        if ch not in self.log.channels:
+            return None
+        v = self.log.channels[ch]
+        for j in range(i, min(i + span, self.n)):
+            if math.isfinite(v[j]):
+                return float(v[j])
+        return None
+
+    def _trim(self, v: Variant):
+        key = (v.P.tobytes(), v.xp[XP_THR_OFFSET], v.xp[XP_THR_ANGLE])
+        if key in self._trim_cache:
+            return self._trim_cache[key]
+        m = copy.copy(self.model)
+        m.P = v.P.copy()
+        m.extra = np.zeros(12)
+        brake = float(np.clip(0.5 * (self.U[0, 1] + self.U[0, 2]), 0.0, 1.0))
+        F = float(self.U[0, 0])
+        X = None
+        for _ in range(3 if (self.log.throttle or v.xp[XP_THR_OFFSET] or v.xp[XP_THR_ANGLE]) else 1):
+            thrust = F
+            if self.log.throttle:
+                V = 10.0 if X is None else float(np.linalg.norm(X[0:3]))
+                thrust = 0.0
+                if F > 0:
+                    thrust = (v.xp[XP_MOTOR_STATIC] * F * F * max(0.0, 1.0 - V / (F * v.xp[XP_MOTOR_V0]))
+                              * self.rho_env[0] / pk.RHO0)
+            try:
+                tr = trim_glide(m, brake=brake, thrust_N=thrust, alt_msl_m=self.log.alt0_m,
+                                guess=self._guess(brake, thrust))
+            except TrimError:
+                tr = trim_glide(self.model, brake=brake, thrust_N=thrust, alt_msl_m=self.log.alt0_m)
+            X = tr.X.copy()
+            if thrust and (v.xp[XP_THR_OFFSET] or v.xp[XP_THR_ANGLE]):
+                a = v.xp[XP_THR_ANGLE]
+                T = T_pc(X[ITHPC], X[IPSPC])
+                m.extra = np.zeros(12)
+                m.extra[6:9] = T @ np.array([thrust * (math.cos(a) - 1.0), 0.0, -thrust * math.sin(a)])
+                m.extra[10] = v.xp[XP_THR_OFFSET] * thrust * math.cos(a)
+        self._trim_cache[key] = (X, thrust)
+        return X, thrust
+
+    def _guess(self, brake, thrust):
+        """(V, alpha, theta_c, theta_pc) of the nominal trim: the start of every variant's trim."""
+        key = ("guess", brake, thrust)
+        if key not in self._trim_cache:
+            try:
+                X = trim_glide(self.model, brake=brake, thrust_N=thrust, alt_msl_m=self.log.alt0_m).X
+                self._trim_cache[key] = (float(np.linalg.norm(X[0:3])), math.atan2(X[2], X[0]),
+                                         float(X[11]), float(X[8]))
+            except TrimError:
+                self._trim_cache[key] = (9.5, 0.26, 0.06, -0.08)
+        return self._trim_cache[key]
+
+    def initial_state(self, v: Variant):
+        X, thrust = self._trim(v)
+        X = X.copy()
+        yaw = self._measured("yaw", 0)
+        if yaw is None:
+            vn, ve = self._measured("vn", 0), self._measured("ve", 0)
+            yaw = math.atan2(ve, vn) if vn is not None and ve is not None else 0.0
+        l_c, l_p = v.P[pk.L_C], v.P[pk.L_P]
+        X[12] = 0.0
+        yaw_p0 = _payload_yaw(X, l_c, l_p)
+        X[12] = wrap(yaw - yaw_p0)
+        C = C_bn(X[10], X[11], X[12])
+        X[0:3] = X[0:3] + C @ v.wind
+        r_ned = payload_kinematics(X, l_c, l_p)[0]
+        pos = [self._measured(c, 0) for c in ("north_m", "east_m", "down_m")]
+        X[13:16] = [(p if p is not None else 0.0) - r for p, r in zip(pos, r_ned)]
+        act = np.array([self.U[0, 1], self.U[0, 2], self.U[0, 0]], float)
+        if not self.log.throttle:
+            act[2] = thrust
+        return X, act
+
+    # --- replay ---------------------------------------------------------------------
+    def run(self, variants: list[Variant], stop: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Kernel outputs (N, n, 16) of each variant along the segment (NaN from row ``stop`` on,
+        if given), and ok (N,)."""
+        N = len(variants)
+        X = np.empty((N, 16))
+        ACT = np.empty((N, 3))
+        for i, v in enumerate(variants):
+            X[i], ACT[i] = self.initial_state(v)
+        ENV = np.tile(self.rho_env, (N, 1))
+        for i, v in enumerate(variants):
+            ENV[i, 1:4] = v.wind
+        PP = np.ascontiguousarray([v.P for v in variants])
+        XP = np.ascontiguousarray([v.xp for v in variants])
+        gust = getattr(self, "gust", None)
+        G = gust if gust is not None else np.zeros((self.n, 3))
+        out = np.full((N, self.n, 16), np.nan)
+        ok = np.ones(N, bool)
+        stop = self.n if stop is None else int(stop)
+        for wi, (a, b) in enumerate(self.windows):
+            if a >= stop:
+                break
+            b = min(b, stop)
+            if wi > 0:
+                self._reanchor(X, out, variants, a)
+            o, k = self._k.replay_batch(X, ACT, self.U[a:b], bool(self.log.throttle), ENV,
+                                        np.ascontiguousarray(G[a:b]), PP, XP, self.h, self.sub)
+            out[:, a:b] = o
+            ok &= k
+        return out, ok
+
+    def _reanchor(self, X, out, variants, i):
+        """Turn and move each variant by its mean heading and position error over the last
+        ANCHOR_S before row i (averaged: a single noisy sample would bias the replay)."""
+        a = max(0, i - int(round(ANCHOR_S / self.dt)))
+        errs = {}
+        for ch in ("yaw", "north_m", "east_m", "down_m"):
+            y = self.log.channels.get(ch)
+            if y is None or not np.isfinite(y[a:i]).any():
+                continue
+            e = y[a:i][None, :] - out[:, a:i, KCOL[ch]]
+            if ch == "yaw":
+                e = wrap(e)
+            ok = np.isfinite(y[a:i])
+            errs[ch] = np.nanmean(e[:, ok], axis=1)
+        for c, v in enumerate(variants):
+            if not np.all(np.isfinite(X[c])):
+                continue
+            if "yaw" in errs and np.isfinite(errs["yaw"][c]):
+                d = float(errs["yaw"][c])
+                # turn heading and air-relative velocity about down by d; the wind stays
+                v_ned = C_bn(X[c, 10], X[c, 11], X[c, 12]).T @ X[c, 0:3]
+                air = v_ned - v.wind
+                cd, sd = math.cos(d), math.sin(d)
+                air = np.array([cd * air[0] - sd * air[1], sd * air[0] + cd * air[1], air[2]])
+                X[c, 12] = wrap(X[c, 12] + d)
+                X[c, 0:3] = C_bn(X[c, 10], X[c, 11], X[c, 12]) @ (air + v.wind)
+            for j, ch in enumerate(("north_m", "east_m", "down_m")):
+                if ch in errs and np.isfinite(errs[ch][c]):
+                    X[c, 13 + j] += float(errs[ch][c])
+
+    # --- comparison -----------------------------------------------------------------
+    def predict(self, out_c: np.ndarray, v: Variant) -> np.ndarray:
+        """Predicted (n, C) in the log's channels from one variant's kernel outputs."""
+        g = out_c[:, 0:3] @ v.imu_rot.T + v.gyro_bias
+        f = out_c[:, 3:6] @ v.imu_rot.T + v.acc_bias
+        cols = []
+        for ch in self.channels:
+            j = KCOL[ch]
+            if j < 3:
+                cols.append(g[:, j])
+            elif j < 6:
+                cols.append(f[:, j - 3])
+            elif ch == "baro_alt_m":
+                cols.append(self._baro(out_c[:, 11]))
+            else:
+                cols.append(out_c[:, j])
+        return np.column_stack(cols)
+
+    def _baro(self, down):
+        y = self.log.channels["baro_alt_m"]
+        pred = np.empty(self.n)
+        for a, b in self.windows:
+            seg = y[a:b]
+            idx = np.nonzero(np.isfinite(seg))[0]
+            i0 = idx[0] if len(idx) else 0
+            off = (seg[i0] if len(idx) else 0.0) + down[a + i0]
+            pred[a:b] = off - down[a:b]
+        return pred
+
+    def residual(self, pred: np.ndarray) -> np.ndarray:
+        """(n, C) measured minus predicted, NaN where unmeasured; angles wrapped."""
+        r = self.Y - pred
+        for j, ch in enumerate(self.channels):
+            if ch in ANGLES:
+                r[:, j] = wrap(r[:, j])
+            if ch in ANCHORED:
+                # the window's anchor (one noisy sample) is a nuisance offset: estimate it
+                for a, b in self.windows:
+                    seg = r[a:b, j]
+                    ok = np.isfinite(seg)
+                    if ok.any():
+                        seg[ok] -= seg[ok].mean()
+        return r
+
+
+def _payload_yaw(X, l_c, l_p) -> float:
+    C_pn = payload_kinematics(X, l_c, l_p)[2]
+    return math.atan2(C_pn[0, 1], C_pn[0, 0])
