@@ -36,6 +36,8 @@ from pymavlink import mavutil  # noqa: E402
 
 from ppg_sitl.testing.sitl_vehicle import free_udp_port  # noqa: E402
 
+pytestmark = pytest.mark.slow  # the vehicle and MAVProxy as subprocesses
+
 MISSION = Path(__file__).resolve().parent.parent / "missions" / "home-box.waypoints"
 WAIT_S = 60.0  #: wall-clock timeout of a wait for the vehicle's clock (a loaded machine)
 #: MAVProxy's default module list without terrain (it downloads SRTM tiles)

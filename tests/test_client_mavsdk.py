@@ -193,6 +193,8 @@ if importlib.util.find_spec("mavsdk") is None:
 
 from ppg_sitl.testing.sitl_vehicle import SitlVehicle, free_udp_port  # noqa: E402
 
+pytestmark = pytest.mark.slow  # the vehicle and a MAVSDK child process
+
 CHILD_TIMEOUT_S = 150
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from ppg_sitl.model import packing as pk
 from ppg_sitl.model.dynamics import N_EXTRA, derivatives, tensions
@@ -66,6 +67,7 @@ def random_case(rng, glide):
     return X, u, env
 
 
+@pytest.mark.slow
 def test_tension_residuals_random_states(model, glide):
     """Every separate body balance closes with the recovered joint forces."""
     rng = np.random.default_rng(1234)
@@ -106,6 +108,7 @@ def _five_point(y, h):
     return (y[:-4] - 8 * y[1:-3] + 8 * y[3:-1] - y[4:]) / (12 * h)
 
 
+@pytest.mark.slow
 def test_payload_newton_euler_along_trajectory(model, glide):
     """m_p a_p = m_p g + F_pA + F_pth + F_pT and J_p w_p_dot + w_p x J_p w_p = M_pT + M_pdmp."""
     P = model.P

@@ -204,6 +204,7 @@ def _flat(d, prefix=""):
     return out
 
 
+@pytest.mark.slow
 def test_calibration_refit_reproduces_default():
     """`ppg-sitl calibrate` refines the bundled default; the re-fit must come back to it.
 

@@ -352,6 +352,7 @@ def test_same_samples_as_reference_without_noise():
     _scenario(4, quiet)
 
 
+@pytest.mark.slow
 def test_same_samples_as_reference_on_simulation_truth():
     """The simulator's truth records (array views into one buffer) and its call pattern."""
     from ppg_sitl.config.vehicle import load_vehicle

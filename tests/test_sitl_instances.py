@@ -14,6 +14,8 @@ from pymavlink import mavutil
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M
 from ppg_sitl.testing.sitl_vehicle import free_udp_port
 
+pytestmark = pytest.mark.slow  # vehicle subprocesses over UDP
+
 
 def _listener(port):
     return mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190,

@@ -10,11 +10,14 @@ from __future__ import annotations
 
 import time
 
+import pytest
+
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M
 from ppg_sitl.sitl.mavlink.missions import MissionProtocol
 from ppg_sitl.testing.sitl_vehicle import SitlVehicle
 
 WAIT_S = 60.0  # wall-clock waits are timeouts only (a loaded machine, a cold numba cache)
+pytestmark = pytest.mark.slow  # vehicle subprocesses over UDP
 
 
 def _items(n):

@@ -18,6 +18,8 @@ from pymavlink import mavutil  # noqa: E402
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M  # noqa: E402
 from ppg_sitl.testing.sitl_vehicle import SitlVehicle  # noqa: E402
 
+pytestmark = pytest.mark.slow  # vehicle subprocesses over UDP
+
 #: Wall-clock waits in this module are timeouts only, generous enough for a cold numba cache and a
 #: loaded machine; what a test asserts is counted in messages or read from the vehicle's own
 #: (simulated) timestamps, never measured on the wall clock.
