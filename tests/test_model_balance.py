@@ -4,9 +4,10 @@ Two independent checks of the elimination of the joint forces that leads to
 E(x) x_dot = F(x, u) (eq. 35):
 
 1. at random states, inputs, winds and extra loads, the joint forces
-   recovered by :func:`ppg_sitl.model.dynamics.tensions` close every separate body
-   balance (payload force eq. 5, canopy force eq. 7, payload moment eq. 13,
-   canopy moment eq. 21, relative-yaw law eq. 28);
+   recovered by :func:`ppg_sitl.model.dynamics.tensions` close the separate body
+   balances that do not hold by the way they were recovered (TENSION_CHECKS:
+   payload force eq. 5, payload moment about Y_p of eq. 13, canopy moment
+   eq. 21, relative-yaw law eq. 28);
 2. along an RK4 trajectory, the payload's inertial acceleration and angular
    acceleration obtained by *numerically differentiating* the payload
    velocity and rate (computed here from the state with our own kinematics,
@@ -28,6 +29,24 @@ from ppg_sitl.model.integrate import rk4_run
 from tests.reference_kinematics import dcm_nc, t_pc
 
 G = 9.80665
+
+#: The 13 residuals of tensions() (eq. 5 payload force [0:3], eq. 7 canopy force [3:6], eq. 13
+#: payload moment [6:9], eq. 21 canopy moment [9:12], eq. 28 relative yaw [12]) and which of them
+#: are zero by construction, so that a test does not count them as checks:
+#: * [3:6]: tensions() defines the canopy's joint force F_cT as the canopy force balance's
+#:   left-hand side (dynamics.py, ``F_cT = lhs[3:6]``): that residual is lhs - lhs;
+#: * [6] and [8]: the differential line force F_pdf (X_p and Z_p components) is solved from the
+#:   payload moment balance's X_p and Z_p components, so those two cancel.
+#: What is left is independent of how the forces were recovered:
+#: * [0:3] the payload force balance: the payload's joint force is the canopy's mirrored through
+#:   T_pc (F_pT = -F_cT, Newton's third law at the joints), so this checks that the payload and
+#:   canopy force rows of E x_dot = F sum to the joint-free system balance;
+#: * [7] the payload moment about Y_p: the differential forces (at +-b_p/2 along Y_p) have no
+#:   Y_p moment, so the collective force alone must balance it;
+#: * [9:12] the canopy moment, with the same forces at the canopy's ends of the lines;
+#: * [12] the relative-yaw law (eq. 28) against the canopy's Z_c joint moment.
+TENSION_BY_CONSTRUCTION = (3, 4, 5, 6, 8)
+TENSION_CHECKS = (0, 1, 2, 7, 9, 10, 11, 12)
 
 
 # --- our own kinematics (eqs. 1, 3, 15; rotations in reference_kinematics.py) ---
@@ -69,7 +88,7 @@ def random_case(rng, glide):
 
 @pytest.mark.slow
 def test_tension_residuals_random_states(model, glide):
-    """Every separate body balance closes with the recovered joint forces."""
+    """The independent body balances (TENSION_CHECKS) close with the recovered joint forces."""
     rng = np.random.default_rng(1234)
     worst = 0.0
     for i in range(60):
@@ -79,7 +98,7 @@ def test_tension_residuals_random_states(model, glide):
         F_R, F_L, res = tensions(X, Xd, u, env, model.P, extra)
         scale = model.P[pk.M_P] * G  # ~ 900 N; moments have the same order in N m
         assert np.all(np.isfinite(res))
-        worst = max(worst, float(np.max(np.abs(res))) / scale)
+        worst = max(worst, float(np.max(np.abs(res[list(TENSION_CHECKS)]))) / scale)
         # the lines carry the payload: positive tension roughly along -Z_p
         assert (F_R + F_L)[2] < 0
     print(f"max balance residual / (m_p g): {worst:.2e}")
@@ -91,7 +110,7 @@ def test_tension_residuals_model_api(model, glide):
     X[3:10] = [0.1, -0.2, 0.15, 0.3, -0.4, -0.05, 0.2]
     X[10] = 0.2
     F_R, F_L, res = model.tensions(X, [120.0, 0.02, 0.15], model.env(300.0, (2.0, -3.0, 0.5)))
-    assert np.max(np.abs(res)) < 1e-9 * model.P[pk.M_P] * G
+    assert np.max(np.abs(res[list(TENSION_CHECKS)])) < 1e-9 * model.P[pk.M_P] * G
     # steady glide: total line force balances payload weight and drag, ~ m_p g
     F_R, F_L, res = model.tensions(glide.X, glide.u, model.env(0.0))
     F = F_R + F_L
@@ -101,6 +120,22 @@ def test_tension_residuals_model_api(model, glide):
     assert abs(tot - model.P[pk.M_P] * G) < 0.1 * model.P[pk.M_P] * G
     # symmetric glide: both lines pull equally
     np.testing.assert_allclose(F_R, F_L, rtol=1e-9, atol=1e-9)
+
+
+def test_tension_checks_fail_for_a_wrong_derivative(model, glide):
+    """The TENSION_CHECKS slots detect an x_dot that is not the model's; the by-construction
+    slots stay zero whatever x_dot is (which is why they are not checks)."""
+    rng = np.random.default_rng(7)
+    X, u, env = random_case(rng, glide)
+    extra = np.zeros(N_EXTRA)
+    Xd = derivatives(X, u, env, model.P, extra)
+    scale = model.P[pk.M_P] * G
+    for j in range(8):  # each acceleration in turn, wrong by 0.5 (m/s^2 or rad/s^2)
+        bad = Xd.copy()
+        bad[j] += 0.5
+        _, _, res = tensions(X, bad, u, env, model.P, extra)
+        assert np.max(np.abs(res[list(TENSION_BY_CONSTRUCTION)])) < 1e-9 * scale, j
+        assert np.max(np.abs(res[list(TENSION_CHECKS)])) > 1e-3 * scale, (j, res)
 
 
 def _five_point(y, h):
