@@ -17,6 +17,7 @@ import numpy as np
 
 from ppg_sitl.analysis.linear import canopy_to_payload
 from ppg_sitl.analysis.trim import trim_glide
+from ppg_sitl.model.frames import C_bn, T_pc
 from ppg_sitl.model.integrate import rk4_step
 from ppg_sitl.model.model import Model
 from ppg_sitl.model.packing import G0, L_C, L_P
@@ -81,10 +82,17 @@ def read_input_csv(path: str | Path):
 def simulate(model: Model, duration_s: float, maneuver: str = "differential-impulse", inputs=None,
              output_rate_hz: float = 50.0, alt_msl_m: float = 1000.0):
     """Run open loop from the steady glide. Returns (column names, rows array)."""
+    ext = model.vehicle.extensions
+    wind = np.array([ext.wind_n_m_s, ext.wind_e_m_s, ext.wind_d_m_s], float)
     trim = trim_glide(model, alt_msl_m=alt_msl_m)
     X = trim.X.copy()
-    env = model.env(alt_msl_m)
+    X[0:3] += C_bn(X[10], X[11], X[12]) @ wind  # the glide is air-relative; the state is inertial
+    env = model.env(alt_msl_m, wind_ned=wind)
     dt = model.dt
+    imu_rot = C_bn(*np.radians(ext.imu_misalignment_deg))
+    gyro_bias, acc_bias = np.array(ext.gyro_bias_rad_s, float), np.array(ext.acc_bias_m_s2, float)
+    extra = model.extra.copy()
+    applied = None  # inputs after the extensions' first-order lags
     n = int(round(duration_s / dt))
     every = max(1, int(round(1.0 / (output_rate_hz * dt))))
     l_c, l_p = model.P[L_C], model.P[L_P]
@@ -103,17 +111,35 @@ def simulate(model: Model, duration_s: float, maneuver: str = "differential-impu
     for i in range(n + 1):
         t = i * dt
         u = u_at(t)
+        if ext.brake_tau_s > 0 or ext.motor_tau_s > 0:
+            applied = u.copy() if applied is None else applied
+            for j, tau in ((0, ext.motor_tau_s), (1, ext.brake_tau_s), (2, ext.brake_tau_s)):
+                applied[j] = u[j] if tau <= 0 else applied[j] + (u[j] - applied[j]) * (1 - np.exp(-dt / tau))
+            u = applied.copy()
+        if ext.thrust_offset_m or ext.thrust_angle_deg:
+            extra = model.extra + _thrust_line_loads(X, u[0], ext.thrust_offset_m, ext.thrust_angle_deg)
         if i % every == 0:
-            acc = payload_acceleration(X, u, env, model.P, model.extra, l_c, l_p)
+            acc = payload_acceleration(X, u, env, model.P, extra, l_c, l_p)
             _, _, C_pn, w_p, _, _ = payload_kinematics(X, l_c, l_p)
-            sf = C_pn @ (acc - np.array([0.0, 0.0, G0]))
+            sf = imu_rot @ (C_pn @ (acc - np.array([0.0, 0.0, G0]))) + acc_bias
+            w_p = imu_rot @ w_p + gyro_bias
             eul = canopy_to_payload(X[0:13], l_c, l_p)[10:13]
             rows.append(np.concatenate([[t], u, X, eul, sf, w_p]))
         if i < n:
-            X = rk4_step(X, u, env, model.P, model.extra, dt)
+            X = rk4_step(X, u, env, model.P, extra, dt)
             if not np.all(np.isfinite(X)):
                 raise RuntimeError(f"simulation left the model's domain at t = {t:.2f} s")
     return names, np.array(rows)
+
+
+def _thrust_line_loads(X, thrust_N, offset_m, angle_deg) -> np.ndarray:
+    """Extra loads (see dynamics ``extra``) of a thrust line offset_m below the payload CG and
+    tilted up by angle_deg, beyond the paper's thrust along X_p through the CG."""
+    a = np.radians(angle_deg)
+    out = np.zeros(12)
+    out[6:9] = T_pc(X[8], X[9]) @ np.array([thrust_N * (np.cos(a) - 1.0), 0.0, -thrust_N * np.sin(a)])
+    out[10] = offset_m * thrust_N * np.cos(a)
+    return out
 
 
 def write_csv(path: str | Path, names, rows) -> None:

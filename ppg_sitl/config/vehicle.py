@@ -188,6 +188,33 @@ class Simulation:
 
 
 @dataclass(frozen=True, kw_only=True)
+class Extensions:
+    """Effects beyond the paper's model, fitted by ``ppg-sitl diagnose`` (all zero: the paper's model).
+
+    Flown by ``ppg-sitl simulate``: the wind, the input lags and the thrust line change the
+    dynamics; the IMU errors change the payload IMU columns of its output.
+    """
+
+    wind_n_m_s: float = param(0.0, unit="m/s", doc="steady wind, velocity of the air, north")
+    wind_e_m_s: float = param(0.0, unit="m/s", doc="steady wind, east")
+    wind_d_m_s: float = param(0.0, unit="m/s", doc="steady wind, down")
+    brake_tau_s: float = param(0.0, min=0, unit="s", doc="first-order lag of the brake deflections")
+    motor_tau_s: float = param(0.0, min=0, unit="s", doc="first-order lag of the thrust")
+    thrust_offset_m: float = param(0.0, unit="m", doc="thrust line below the payload CG")
+    thrust_angle_deg: float = param(0.0, unit="deg", doc="thrust line tilted up from X_p")
+    gyro_bias_rad_s: tuple[float, float, float] = param((0.0, 0.0, 0.0), unit="rad/s")
+    acc_bias_m_s2: tuple[float, float, float] = param((0.0, 0.0, 0.0), unit="m/s^2")
+    imu_misalignment_deg: tuple[float, float, float] = param(
+        (0.0, 0.0, 0.0), unit="deg", doc="IMU axes rotated from the payload axes (roll, pitch, yaw)")
+
+    def active(self) -> bool:
+        flat = []
+        for v in dataclasses.astuple(self):
+            flat.extend(v if isinstance(v, (list, tuple)) else [v])
+        return any(float(x) != 0.0 for x in flat)
+
+
+@dataclass(frozen=True, kw_only=True)
 class Vehicle:
     name: str = param()
     description: str = param("")
@@ -201,6 +228,7 @@ class Vehicle:
     battery: Battery = param(Battery())
     sensors: Sensors = param(Sensors())
     simulation: Simulation = param(Simulation())
+    extensions: Extensions = param(Extensions())
 
     def replace(self, **sections) -> Vehicle:
         return dataclasses.replace(self, **sections)
@@ -226,14 +254,34 @@ def resolve_vehicle_path(name_or_file: str | Path) -> Path:
     return bundled
 
 
-def load_vehicle(name_or_file: str | Path = "default") -> Vehicle:
-    """Load and validate a vehicle by bundled name or file path."""
-    path = resolve_vehicle_path(name_or_file)
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _load_mapping(path: Path, seen: tuple = ()) -> dict:
+    """A vehicle file's mapping; an overlay (``base: NAME_OR_FILE``) is merged onto its base."""
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
         raise SchemaError(f"{path.name}: not valid YAML: {exc}") from None
-    return build(Vehicle, data, source=path.name)
+    if not isinstance(data, dict) or "base" not in data:
+        return data
+    data = dict(data)
+    base = str(data.pop("base"))
+    rel = path.parent / base
+    bpath = resolve_vehicle_path(rel if rel.suffix in (".yaml", ".yml") and rel.is_file() else base)
+    if bpath.resolve() in seen:
+        raise SchemaError(f"{path.name}: base: {base} includes itself")
+    return _merge(_load_mapping(bpath, seen + (path.resolve(),)), data)
+
+
+def load_vehicle(name_or_file: str | Path = "default") -> Vehicle:
+    """Load and validate a vehicle by bundled name or file path (an overlay: onto its ``base:``)."""
+    path = resolve_vehicle_path(name_or_file)
+    return build(Vehicle, _load_mapping(path), source=path.name)
 
 
 def vehicle_from_mapping(data: dict, source: str = "<mapping>") -> Vehicle:
@@ -242,5 +290,8 @@ def vehicle_from_mapping(data: dict, source: str = "<mapping>") -> Vehicle:
 
 def dump_vehicle(vehicle: Vehicle, path: str | Path, header: str = "") -> None:
     """Write a vehicle as YAML (the inverse of :func:`load_vehicle`)."""
-    text = yaml.safe_dump(to_mapping(vehicle), sort_keys=False, width=100)
+    data = to_mapping(vehicle)
+    if not vehicle.extensions.active():
+        data.pop("extensions", None)
+    text = yaml.safe_dump(data, sort_keys=False, width=100)
     Path(path).write_text((header + "\n" if header else "") + text)
