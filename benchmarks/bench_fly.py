@@ -123,18 +123,27 @@ def main(argv=None) -> int:
         if best is None or rep.speedup_achieved > best.speedup_achieved:
             best = rep
     sim_s = best.sim_time_s
-    w_na = run_peer(sim_s, autopilot=False)
-    w_ap = run_peer(sim_s, autopilot=True)
-    print(f"  peer run --speedup max --no-autopilot, {sim_s:.0f} s: {w_na:.2f} s wall loop (x{sim_s / w_na:.1f})")
-    print(f"  peer run --speedup max (autopilot, no client): {w_ap:.2f} s wall loop (x{sim_s / w_ap:.1f})")
-    print(f"  fly / run-no-autopilot speed ratio: {best.speedup_achieved / (sim_s / w_na):.2f}; "
-          f"fly / run-autopilot: {best.speedup_achieved / (sim_s / w_ap):.2f}")
+    peers = {}
+    for label, with_ap in (("run --speedup max --no-autopilot", False),
+                           ("run --speedup max (autopilot, no client)", True)):
+        try:
+            w = run_peer(sim_s, autopilot=with_ap)
+        except Exception as exc:  # noqa: BLE001 - a benchmark reports, it does not stop
+            print(f"  peer {label}: failed: {str(exc)[-300:]}")
+            continue
+        peers[with_ap] = sim_s / w
+        print(f"  peer {label}, {sim_s:.0f} s simulated: {w:.2f} s wall loop (x{sim_s / w:.1f}); "
+              f"fly / this peer: {best.speedup_achieved / (sim_s / w):.2f}")
     print(f"  target: fly >= 100x real time end to end -> {'met' if best.speedup_achieved >= 100 else 'NOT met'}"
           f" (x{best.speedup_achieved:.1f})")
-    u = autopilot_update_us(Path(args.mission), min(sim_s, 300.0))
+    try:
+        u = autopilot_update_us(Path(args.mission), min(sim_s, 300.0))
+    except Exception as exc:  # noqa: BLE001
+        print(f"  autopilot update: failed: {type(exc).__name__}: {exc}")
+        u = False
     if u is None:
         print("  autopilot update: no bundled autopilot")
-    else:
+    elif u:
         mean, p99, n = u
         print(f"  autopilot update in AUTO: mean {mean:.1f} us, p99 {p99:.1f} us over {n} calls "
               f"(target <= 30 us mean -> {'met' if mean <= 30 else 'NOT met'})")

@@ -6,7 +6,7 @@
 #   ppg-sitl fly missions/paper_fig9.yaml --report out/fig9
 #   ppg-sitl fly missions/paper_fig9.yaml --wind 3,270,1 --report out/fig9-wind
 #
-# fly starts the vehicle gliding (motor off, --disarmed when the vehicle has it), lets it
+# fly starts the vehicle in its trimmed glide (MANUAL without RC: brakes released, motor off), lets it
 # settle for settle_s, then uploads DO_CHANGE_SPEED(forward_speed_m_s) and a waypoint
 # leg_m away on the new heading at the start altitude + alt_change_m, arms and switches to
 # AUTO: the altitude, speed and heading loops see the three steps at the same instant.
@@ -30,4 +30,4 @@ scenario:
   heading_change_deg: 90.0  # to the right
   duration_s: 60.0          # flown after the step
   final_window_s: 5.0       # final_* figures: means over the last 5 s
-  leg_m: 5000.0
+  leg_m: 20000.0            # the waypoint on the new heading (far: the bearing is the heading)

@@ -334,7 +334,7 @@ def parse_yaml(text: str, source: str = "<yaml>") -> Mission:
             raise MissionFileError(f"{source}: field 'scenario.kind': only 'step' is known, got {kind!r}")
         m.scenario = {"kind": "step", "settle_s": 5.0, "alt_change_m": 0.0, "forward_speed_m_s": 8.0,
                       "heading_change_deg": 90.0, "duration_s": 60.0, "final_window_s": 5.0,
-                      "leg_m": 5000.0}
+                      "leg_m": 20000.0}
         for k in SCENARIO_KEYS - {"kind"}:
             if k in sc:
                 m.scenario[k] = _num(sc[k], source, f"scenario.{k}", allow_nan=False)

@@ -36,7 +36,7 @@ from ppg_sitl.fly.record import Recorder
 from ppg_sitl.fly.report import Report, build_report
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M
 
-PX4_MAIN_AUTO, PX4_AUTO_MISSION = 4, 4
+PX4_MAIN_MANUAL, PX4_MAIN_AUTO, PX4_AUTO_MISSION = 1, 4, 4
 STARTUP_WALL_S = 180.0  #: a cold compiled-kernel cache takes ~25-60 s to the first packet on a loaded machine
 EARTH_R = 6378137.0
 
@@ -271,7 +271,11 @@ def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_lim
     wall_end = time.monotonic() + wall_limit
     items = m.items
     if m.scenario is not None:
+        # the steady glide: MANUAL without RC input is the trim (brakes released, motor off) in
+        # which the vehicle starts; the autopilot takes over at the step
         sc = m.scenario
+        link.command_long(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_MAIN_MANUAL, 0,
+                          idle=check_alive)
         t_go = rec.t + sc["settle_s"]
         while rec.t < t_go:
             check_alive()
