@@ -255,8 +255,22 @@ class SensorSuite:
         return self._geo_k
 
     # ------------------------------------------------------------------ IMU
-    def imu(self, truth: Truth) -> ImuSample:
-        """IMU, magnetometer, barometer and pitot reading at ``truth.t``."""
+    def draw_imu_noise(self) -> np.ndarray:
+        """The 12 standard normals the next :meth:`imu` call would use, taken from the stream (a
+        copy): ``imu(truth, noise)`` later gives the sample they make.  A scheduler draws them at
+        every IMU tick, so the stream advances at the IMU rate whether or not the sample is
+        computed (and read) then."""
+        z = self._z
+        i = self._zi
+        if i + 12 > len(z):
+            z, i = self._refill(12)
+        self._zi = i + 12
+        return z[i:i + 12].copy()
+
+    def imu(self, truth: Truth, noise: np.ndarray | None = None) -> ImuSample:
+        """IMU, magnetometer, barometer and pitot reading at ``truth.t``.
+
+        ``noise``: 12 normals from :meth:`draw_imu_noise` (default: the next 12 of the stream)."""
         sa = self.accel_noise_m_s2
         sg = self.gyro_noise_rad_s
         sm = self.mag_noise_gauss
@@ -265,11 +279,14 @@ class SensorSuite:
         st = self.temperature_noise_K
         if sa < 0.0 or sg < 0.0 or sm < 0.0 or sb < 0.0 or sd < 0.0 or st < 0.0:
             raise ValueError("scale < 0")  # as numpy's Generator.normal
-        z = self._z
-        i = self._zi
-        if i + 12 > len(z):
-            z, i = self._refill(12)
-        self._zi = i + 12
+        if noise is None:
+            z = self._z
+            i = self._zi
+            if i + 12 > len(z):
+                z, i = self._refill(12)
+            self._zi = i + 12
+        else:
+            z, i = noise, 0
         out = self._out
         k = self._out_k
         if k + 3 > len(out):

@@ -54,6 +54,7 @@ from ppg_sitl.sitl.mavlink.sitl_params import build_param_defs
 from ppg_sitl.sitl.mavlink.telemetry import StreamScheduler, statustext_msgs
 from ppg_sitl.sitl.mavlink.vehicle_commands import VehicleCommands
 from ppg_sitl.sitl.mavlink.vehicle_telemetry import VehicleTelemetry
+from ppg_sitl.sitl.sensing import GPS_FEED_MIN_HZ, SensorSchedule, gps_feed_steps  # noqa: F401 (re-exported)
 
 M = mavlink
 log = logging.getLogger("ppg_sitl.sitl.process")
@@ -63,7 +64,6 @@ GCS_PORT = 14550
 API_PORT_BASE = 14540
 LATE_S = 0.002
 MAX_DATAGRAMS_PER_TICK = 24
-GPS_FEED_MIN_HZ = 20.0  #: the GPS model is fed truth at least this often (it interpolates between)
 
 
 class SitlConfigError(ValueError):
@@ -166,7 +166,8 @@ class VehicleProcess:
 
         # counters
         self.counts = {"other_system": 0, "bad_packets": 0, "received": 0, "rejected_inputs": 0,
-                       "deadline_misses": 0, "late_max_ms": 0.0, "steps": 0, "sent": 0, "slips": 0}
+                       "deadline_misses": 0, "late_max_ms": 0.0, "steps": 0, "sent": 0, "slips": 0,
+                       "service_errors": 0}
 
         # endpoints
         self.endpoints: list[UdpEndpoint] = []
@@ -215,9 +216,9 @@ class VehicleProcess:
         # the GPS model buffers truth for its latency and decides when a fix is due;
         # it is fed on a grid that contains every fix time (truth is costly) and returns a fix
         # when one is due
-        self._gps_every = gps_feed_steps(float(getattr(sim.sensors, "gps_rate_hz", 5.0)), self.dt)
-        self.imu_sample = None
-        self.gps_sample = None
+        vs = self.vehicle.sensors
+        self.sensing = SensorSchedule(sim.sensors, self.dt, vs.imu_rate_hz,
+                                      float(getattr(sim.sensors, "gps_rate_hz", vs.gps_rate_hz)))
         self._truth = None
         self._last_status = sim.status
         self.applied_command = ActuatorCommand()  #: what the actuators were last told
@@ -297,7 +298,22 @@ class VehicleProcess:
             buf = pack(0)
         self.counts["sent"] += 1
         if self.tlog is not None:
+            self._tlog_write(buf)
+
+    def _tlog_write(self, buf: bytes) -> None:
+        try:
             self.tlog.write(self.timestamp_us(), buf)
+        except (OSError, ValueError) as exc:  # a full disk, a closed file: the vehicle flies on
+            self._tlog_failed(exc)
+
+    def _tlog_failed(self, exc: Exception) -> None:
+        log.error("t=%.2f telemetry log %s failed: %s; no more logging", self.t, self.tlog.path, exc)
+        tlog, self.tlog = self.tlog, None
+        try:
+            tlog.close()
+        except (OSError, ValueError):
+            pass
+        self.event(f"Telemetry log stopped: {exc}"[:200], M.MAV_SEVERITY_ERROR)
 
     def send(self, msg) -> None:
         """Broadcast on every endpoint."""
@@ -327,9 +343,27 @@ class VehicleProcess:
         self.event(text, M.MAV_SEVERITY_WARNING)
 
     def set_gps_rate(self, hz: float) -> None:
-        if hasattr(self.sim.sensors, "gps_rate_hz"):
-            self.sim.sensors.gps_rate_hz = float(hz)
-        self._gps_every = gps_feed_steps(hz, self.dt)
+        self.sensing.set_gps_rate(hz)
+
+    @property
+    def imu_sample(self):
+        """The latest IMU sample (the sensors are sampled at their rates in the step)."""
+        return self.sensing.latest_imu(self.truth)
+
+    @property
+    def gps_sample(self):
+        """The latest GPS fix."""
+        return self.sensing.gps
+
+    def _imu_wanted(self, k: int) -> bool:
+        """Will the IMU sample of tick ``k`` be read before the next tick: an autopilot control step
+        or a due HIGHRES_IMU / HIL_SENSOR in steps k .. k + imu_every - 1?"""
+        n = self.sensing.imu_every
+        if self._ctrl_every and (-k) % self._ctrl_every < n:
+            return True
+        nd = self.streams.next_due
+        due = min(nd.get(M.MAVLINK_MSG_ID_HIGHRES_IMU, math.inf), nd.get(M.MAVLINK_MSG_ID_HIL_SENSOR, math.inf))
+        return due < (k + n - 0.5) * self.dt
 
     # ---------------------------------------------------------------- receive
     def poll_inputs(self) -> None:
@@ -351,7 +385,7 @@ class VehicleProcess:
         self.counts["received"] += 1
         typ = msg.get_type()
         if self.tlog is not None and typ != "SETUP_SIGNING":
-            self.tlog.write(self.timestamp_us(), bytes(msg.get_msgbuf()))
+            self._tlog_write(bytes(msg.get_msgbuf()))
         src = msg.get_srcSystem()
         if src == self.sysid and msg.get_srcComponent() == self.compid:
             return  # our own packet looped back
@@ -455,25 +489,30 @@ class VehicleProcess:
         for mid in due:
             try:
                 m = self.telemetry.encode(mid)
-            except (ValueError, OverflowError, TypeError) as exc:
-                log.debug("encoding %d failed: %s", mid, exc)
-                continue
-            if m is not None:
-                self.send(m)
+                if m is not None:
+                    self.send(m)
+            except Exception as exc:  # noqa: BLE001 - no message may stop the vehicle (encode or pack)
+                self._service_error(f"telemetry {mid}", exc)
         if self.failed and self.t >= self._next_fail_text:
             self._next_fail_text = self.t + 5.0
             self.event(self.stopped_reason + "; vehicle stopped", M.MAV_SEVERITY_EMERGENCY)
+
+    def _service_error(self, what: str, exc: Exception) -> None:
+        """Count an exception in a periodic job (telemetry, protocol timers); the step goes on."""
+        n = self.counts["service_errors"] = self.counts["service_errors"] + 1
+        (log.warning if n <= 5 else log.debug)("t=%.2f %s raised %s: %s", self.t, what,
+                                               type(exc).__name__, exc)
 
     # ---------------------------------------------------------------- stepping
     def _choose_command(self) -> ActuatorCommand:
         t = self.t
         ap = self.autopilot
         if ap is not None and self._ctrl_every and self.k % self._ctrl_every == 0:
-            imu = self.sim.sensors.imu(self.truth())
-            self.imu_sample = imu
+            sensing = self.sensing
+            imu = sensing.latest_imu(self.truth)
             inbox = list(self.inbox)
             self.inbox.clear()
-            cmd = ap.update(t, imu, self.gps_sample, inbox)
+            cmd = ap.update(t, imu, sensing.gps, inbox)
             self._ap_cmd = cmd  # None: the autopilot passes the RC / servo inputs through (MANUAL)
             if cmd is not None:
                 return cmd
@@ -483,6 +522,8 @@ class VehicleProcess:
 
     def step(self) -> None:
         """One process step: command, physics, sensors, telemetry."""
+        if not self.sensing.started:
+            self.sensing.tick(self.k, self.truth, self._imu_wanted)  # the samples at the start
         if not self.failed:
             cmd = self._choose_command()
             if cmd is not self.applied_command:
@@ -496,28 +537,33 @@ class VehicleProcess:
             self._check_status()
         self.k += 1
         self.t = self.k * self.dt
-        if self.failed:
-            self._telemetry()
-            return
-        if self.k % self._gps_every == 0:
-            try:
-                g = self.sim.sensors.gps(self.truth())
-            except Exception as exc:  # noqa: BLE001
-                log.debug("gps sample failed: %s", exc)
-                g = None
-            if g is not None:
-                self.gps_sample = g
-        if self._truth_csv is not None:
-            self._write_truth()
+        if not self.failed:  # a stopped vehicle has no state to sense or log; it still talks
+            self.sensing.tick(self.k, self.truth, self._imu_wanted)
+            if self._truth_csv is not None:
+                self._write_truth()
         if self.t + 1e-9 >= self.streams._earliest:
             self._telemetry()
         if self.k & 3 == 0:
+            self._services()
+
+    def _services(self) -> None:
+        """The protocols' timers (every 4th step), whatever the vehicle's state: a landed or
+        stopped vehicle goes on answering parameter, mission, command and mode requests."""
+        try:
             self.mission_proto.poll(time.monotonic())  # protocol timeouts run on the wall clock
-            if self.param_proto.pending:
+        except Exception as exc:  # noqa: BLE001
+            self._service_error("mission protocol", exc)
+        if self.param_proto.pending:
+            try:
                 self.param_proto.pump(20)
-            if self.k & 63 == 0:
+            except Exception as exc:  # noqa: BLE001
+                self._service_error("parameter protocol", exc)
+        if self.k & 63 == 0:
+            try:
                 self.gcs_link.poll(self.t)
                 self.modes.poll()
+            except Exception as exc:  # noqa: BLE001
+                self._service_error("link / modes", exc)
 
     def _write_truth(self) -> None:
         tr = self.truth()
@@ -553,10 +599,8 @@ class VehicleProcess:
         # then start the wall clock
         self.event(f"ppg-sitl {self.vehicle.name[:12]} id {self.sysid} x{'max' if not realtime else f'{speed:g}'}"
                    f" {1 / self.dt:.0f} Hz")
-        try:
-            self.gps_sample = self.sim.sensors.gps(self.truth()) or self.gps_sample
-        except Exception:  # noqa: BLE001
-            pass
+        if not self.sensing.started:
+            self.sensing.tick(self.k, self.truth, self._imu_wanted)
         self._telemetry()
         import gc
 
@@ -587,7 +631,10 @@ class VehicleProcess:
                     self.poll_inputs()
                 self.step()
                 if self.tlog is not None and (realtime or self.k % 400 == 0):
-                    self.tlog.maybe_flush(mono())  # twice a wall second, whatever the speed
+                    try:
+                        self.tlog.maybe_flush(mono())  # twice a wall second, whatever the speed
+                    except (OSError, ValueError) as exc:
+                        self._tlog_failed(exc)
                 if realtime and self.k % 400 == 0:
                     self._report_misses()
         finally:
@@ -635,16 +682,6 @@ TRUTH_COLUMNS = ["t", "pos_ned_0", "pos_ned_1", "pos_ned_2", "vel_ned_0", "vel_n
 #: (Truth attribute, index or None) of each TRUTH_COLUMNS entry after "t": "q_p_2" is q_p[2]
 _TRUTH_FIELDS = [(c[:-2], int(c[-1])) if c[-2:] in ("_0", "_1", "_2", "_3") else (c, None)
                  for c in TRUTH_COLUMNS[1:]]
-
-
-def gps_feed_steps(gps_rate_hz: float, dt: float) -> int:
-    """Physics steps between GPS feeds: the largest divisor of the steps between fixes that keeps
-    the feed at GPS_FEED_MIN_HZ or more, so that each fix falls on a feed (no timing jitter) and
-    the latency buffer is dense enough for its linear interpolation (at 20 Hz and 1 m/s^2 of
-    acceleration the interpolated position is off by 0.3 mm, the velocity by 1 cm/s)."""
-    per_fix = max(1, int(round(1.0 / (gps_rate_hz * dt))))
-    most = max(1, int(1.0 / (GPS_FEED_MIN_HZ * dt) + 1e-9))
-    return max(d for d in range(1, min(per_fix, most) + 1) if per_fix % d == 0)
 
 
 def _log_base(logdir: Path, instance: int) -> str:

@@ -53,8 +53,11 @@ class _Sensors:
         self.gyro_noise_rad_s = sensors_cfg.gyro_noise_rad_s
         self.gps_fix_type = sensors_cfg.gps_fix_type
 
-    def imu(self, tr: Truth):
-        n = self.rng.standard_normal(6)
+    def draw_imu_noise(self):
+        return self.rng.standard_normal(6)
+
+    def imu(self, tr: Truth, noise=None):
+        n = self.rng.standard_normal(6) if noise is None else noise
         return SimpleNamespace(
             time_usec=int(tr.t * 1e6), accel=tr.specific_force_p + self.accel_noise_m_s2 * n[:3],
             gyro=tr.omega_p + self.gyro_noise_rad_s * n[3:], mag=np.array([0.2, 0.0, 0.4]),
