@@ -6,8 +6,10 @@
   longitudinal and lateral-directional blocks, and its kinematic rows are
   the linearised Euler-angle kinematics;
 * T of eq. (53) agrees with an independent construction from eqs. (48)-(52)
-  (K_pc1..K_pc4 of eqs. 42, 43, 46, 49 written out here), and the payload-state
-  model A_p = T A_c T^-1 keeps the eigenvalues;
+  (K_pc1..K_pc4 of eqs. 42, 43, 46, 49 written out here);
+* the payload-state model (A_p, B_p) of eq. (54) is the linearisation of the
+  payload-state dynamics d/dt x_p(x_c(t)), differentiated here from the
+  non-linear model and the exact map x_c -> x_p (not from A_c, B_c or T);
 * an airspeed beyond the unbraked speed has no level trim (TrimError).
 """
 
@@ -29,6 +31,7 @@ from ppg_sitl.analysis.linear import (
 )
 from ppg_sitl.analysis.trim import TrimError, trim_level, trim_turn
 from ppg_sitl.model import packing as pk
+from ppg_sitl.model.model import paper_to_physical, physical_to_paper
 
 PAPER_LEVEL_THRUST_N = 200.0   # section 4.3: "thrust converges to approximately 200 N" at 8 m/s
 
@@ -191,14 +194,64 @@ def test_state_transform_is_first_order_map(model, glide):
         np.testing.assert_allclose(dx_p, T @ d, atol=1e-10)
 
 
-def test_payload_model_same_eigenvalues(model, glide, lin):
+#: payload_model against the finite-difference payload-state dynamics: per row, max |difference|
+#: <= PAYLOAD_ROW_RTOL * max |row| (rows of zeros: absolute, scaled to the matrix).  Measured
+#: here: A_p <= 3e-8, B_p <= 5.4e-7 (nested central differences); T^-1 A T instead of T A T^-1,
+#: or B_c for B_p, are off by 1e-2 .. 1e4.
+PAYLOAD_ROW_RTOL = 1e-5
+
+
+def _payload_fd(model, X0, u_phys, env):
+    """(A_p, B_p) by central differences of x_p_dot(x_c, u) = d/dt canopy_to_payload(x_c(t)).
+
+    The time derivative along the model's flow is itself a central difference of the exact map
+    over a 1 ms step of x_c_dot; at an equilibrium (x_c_dot = 0) the Jacobian of x_p_dot with
+    respect to x_c is d x_p/d x_c . A_c, so A_p = (d x_p_dot / d x_c) (d x_p / d x_c)^-1, the
+    second factor differenced here too."""
+    from ppg_sitl.analysis.linear import canopy_to_payload, central_jacobian
+
+    l_c, l_p = model.P[pk.L_C], model.P[pk.L_P]
+    angles = (10, 11, 12)
+
+    def g(xc):
+        return canopy_to_payload(xc, l_c, l_p)
+
+    def xp_dot(xc, up, h=1e-3):
+        X = X0.copy()
+        X[0:13] = xc
+        f = model.xdot(X, paper_to_physical(up), env)[0:13]
+        d = g(xc + h * f) - g(xc - h * f)
+        for i in angles:
+            d[i] = (d[i] + math.pi) % (2 * math.pi) - math.pi
+        return d / (2 * h)
+
+    x0, up0 = X0[0:13], physical_to_paper(u_phys)
+    M = central_jacobian(lambda xc: xp_dot(xc, up0), x0, [1e-5 * max(1.0, abs(v)) for v in x0])
+    Tfd = central_jacobian(g, x0, [1e-6] * 13, wrap=angles)
+    B = central_jacobian(lambda up: xp_dot(x0, up), up0, [1e-5 * max(1.0, abs(v)) for v in up0])
+    return M @ np.linalg.inv(Tfd), B
+
+
+def _rows_close(got, want, rtol):
+    floor = 1e-9 * float(np.max(np.abs(want)))
+    for i in range(want.shape[0]):
+        err = float(np.max(np.abs(got[i] - want[i])))
+        assert err <= rtol * max(float(np.max(np.abs(want[i]))), floor), (i, err, got[i], want[i])
+
+
+def test_payload_model_is_the_linearised_payload_state_dynamics(model, glide, lin):
     A, B = lin
     T = state_transform(model, glide.X)
     Ap, Bp = payload_model(A, B, T)
-    ec = np.sort_complex(np.linalg.eigvals(A))
-    ep = np.sort_complex(np.linalg.eigvals(Ap))
-    np.testing.assert_allclose(ep, ec, atol=1e-6 * np.max(np.abs(ec)))
-    np.testing.assert_allclose(Bp, T @ B)
+    Ap_fd, Bp_fd = _payload_fd(model, glide.X, glide.u, model.env(0.0))
+    _rows_close(Ap, Ap_fd, PAYLOAD_ROW_RTOL)
+    _rows_close(Bp, Bp_fd, PAYLOAD_ROW_RTOL)
+    # the check tells the transformation's order and the input matrix's transformation apart
+    Ti = np.linalg.inv(T)
+    with pytest.raises(AssertionError):
+        _rows_close(Ti @ A @ T, Ap_fd, PAYLOAD_ROW_RTOL)
+    with pytest.raises(AssertionError):
+        _rows_close(B, Bp_fd, PAYLOAD_ROW_RTOL)
     # the payload-state model separates too: T is block diagonal in the same partition
     assert coupling_norm(T, np.zeros((13, 3))) < 1e-9
     assert coupling_norm(Ap, Bp) < 1e-6
