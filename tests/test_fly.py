@@ -236,3 +236,14 @@ def test_paper_fig9_targets(tmp_path):
     assert abs(rep.thrust_error_pct) <= 5.0
     assert rep.heading_error_after_30s_deg <= 2.0
     assert rep.speed_error_after_30s_m_s <= 0.2
+
+
+# the plugin's fixtures (registered by the pytest11 entry point once the package is installed with
+# it; imported here so that the test runs in any install)
+from ppg_sitl.testing.fixture import ppg_vehicle_factory  # noqa: E402, F401
+
+
+def test_pytest_fixture_factory_stops_its_vehicles(ppg_vehicle_factory):  # noqa: F811
+    v = ppg_vehicle_factory(*FAKE, autopilot=False, speedup=5)
+    assert v.alive() and v.wait("HEARTBEAT", 10) is not None
+    assert v.set_mode("MANUAL").result == M.MAV_RESULT_ACCEPTED
