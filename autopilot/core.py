@@ -64,6 +64,7 @@ from ppg_sitl.sitl.mavlink.params import ParamDef
 
 FORCE_ARM = 21196  #: COMPONENT_ARM_DISARM param2 magic: skip the checks
 WIND_TEXT_EVERY_S = 30.0
+WIND_CLEAR_S = 10.0
 CHECK_EVERY_S = 0.5  #: failsafe checks
 
 
@@ -128,7 +129,6 @@ class Autopilot:
         self._wind_text = ""
         self._wind_next = 0.0
         self._landed = False
-        self._land_low_since = None
         self._last_cmd = ActuatorCommand(source="autopilot")
         self._mission_current = -1
         self.touchdown: dict | None = None
@@ -586,26 +586,30 @@ class Autopilot:
         return ActuatorCommand(0.0, 0.0, 0.0, "autopilot")
 
     def _wind(self, t) -> None:
+        """The wind warning as STATUSTEXT: at once, then every WIND_TEXT_EVERY_S while it lasts;
+        'below' once it has been clear for WIND_CLEAR_S (no chatter at the threshold)."""
         w = self.guidance.wind_warning
-        if w and (w != self._wind_text or t >= self._wind_next):
+        if w:
+            self._wind_clear_since = None
             if not self._wind_text or t >= self._wind_next:
                 self._event(w, M.MAV_SEVERITY_WARNING)
                 self._wind_next = t + WIND_TEXT_EVERY_S
-        elif not w and self._wind_text:
-            self._event("Wind below the warning level again", M.MAV_SEVERITY_NOTICE)
-        self._wind_text = w
+            self._wind_text = w
+        elif self._wind_text:
+            if self._wind_clear_since is None:
+                self._wind_clear_since = t
+            elif t - self._wind_clear_since >= WIND_CLEAR_S:
+                self._event("Wind below the warning level again", M.MAV_SEVERITY_NOTICE)
+                self._wind_text = ""
+
+    _wind_clear_since = None
 
     def _touchdown_check(self, t, nav, pos) -> None:
         tg = self.target
         h = nav.alt_msl_m - tg.alt_msl_m
-        still = abs(nav.alt_rate_m_s) < 0.3 and nav.ground_speed_m_s < 1.5
-        if self.guidance.land_phase in ("glide", "final") and (h < 3.0 and still):
-            if self._land_low_since is None:
-                self._land_low_since = t
-            if t - self._land_low_since < 1.0:
-                return
-        else:
-            self._land_low_since = None
+        # on the ground: at (estimated) ground level, or low and no longer sinking
+        if self.guidance.land_phase not in ("glide", "final") or not (
+                h < 0.5 or (h < 3.0 and nav.alt_rate_m_s > -0.3)):
             return
         self._landed = True
         fd = self.guidance._final_dir

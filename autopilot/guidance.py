@@ -37,6 +37,7 @@ from autopilot.control import Setpoint, wrap_pi
 from autopilot.mission import Target
 
 TWO_PI = 2.0 * math.pi
+MIN_FLYING_AIRSPEED = 3.0  #: below this (on the ground, a bad estimate) use CRUISE_SPD, no wind warning
 LOITER_KI = 0.05  #: 1/s: the radial-error integral builds up in ~20 s
 
 
@@ -179,7 +180,8 @@ class Guidance:
     # ------------------------------------------------------------------ update
     def update(self, nav, target: Target, pos_ne: tuple[float, float]) -> Setpoint:
         """The setpoint for ``target``; ``pos_ne`` is the vehicle in the target's frame."""
-        va = nav.airspeed_m_s if nav.airspeed_m_s > 1.0 else self.p.cruise_speed_m_s
+        flying = nav.airspeed_m_s > MIN_FLYING_AIRSPEED
+        va = nav.airspeed_m_s if flying else self.p.cruise_speed_m_s
         wn, we = float(nav.wind_ned_m_s[0]), float(nav.wind_ned_m_s[1])
         vn, ve, vg = self._ground_vel(nav, va)
         vel = (vn, ve)
