@@ -40,6 +40,7 @@ class Recorder:
         self.reached: list[tuple[float, int]] = []
         self.current: list[tuple[float, int]] = []  #: MISSION_CURRENT changes (t, seq)
         self.mission_state = 0
+        self.complete_text_t = None  #: when the vehicle said "Mission complete" (after AUTO)
         self.texts: list[tuple[float, int, str]] = []
         self.modes: list[tuple[float, int, bool]] = []  #: (t, custom_mode, armed) changes
         self.home = None  #: lat, lon, alt MSL from HOME_POSITION
@@ -117,6 +118,9 @@ class Recorder:
             self.texts.append((self.t, int(m.severity), text))
             if "vehicle stopped" in text:
                 self.failed_text = text
+            if (self.auto_t is not None and self.complete_text_t is None
+                    and "mission complete" in text.lower()):
+                self.complete_text_t = self.t
         elif typ == "EXTENDED_SYS_STATE":
             self.landed = m.landed_state == M.MAV_LANDED_STATE_ON_GROUND
         elif typ == "HOME_POSITION":
@@ -142,9 +146,14 @@ class Recorder:
                     and self.t >= self.scenario_t0 + sc["duration_s"])
         if self.auto_t is None:
             return False
-        if self.mission_state == M.MISSION_STATE_COMPLETE:
+        if self.mission_state == M.MISSION_STATE_COMPLETE or self.complete_text_t is not None:
             return True
-        return bool(self._nav_seqs) and self._nav_seqs[-1] in self.reached_seqs
+        if not self._nav_seqs or self._nav_seqs[-1] not in self.reached_seqs:
+            return False
+        # a LOITER_TURNS / LOITER_TIME is reached on arrival at its circle; it is done when the
+        # vehicle says the mission is complete (MISSION_CURRENT.mission_state or STATUSTEXT)
+        last = next(it for it in self.items if it.seq == self._nav_seqs[-1])
+        return last.command not in (M.MAV_CMD_NAV_LOITER_TURNS, M.MAV_CMD_NAV_LOITER_TIME)
 
     def progress_line(self) -> str:
         import time
