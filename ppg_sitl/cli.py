@@ -5,6 +5,8 @@
     ppg-sitl modes      eigenvalues and matrices beside the paper's
     ppg-sitl simulate   open-loop manoeuvre or input CSV -> CSV (+ PNG)
     ppg-sitl calibrate  re-fit the default vehicle to the paper
+    ppg-sitl synth      measured-looking log with a hidden effect (ppg_sitl/ident)
+    ppg-sitl diagnose   log -> replay -> residuals -> cause -> overlay + report (ppg_sitl/ident)
     ppg-sitl vehicles   list the bundled vehicles
 
 Bad numbers, files or names give a one-line error and exit code 2: every verb's
@@ -247,6 +249,65 @@ def cmd_params(args) -> int:
     return 0
 
 
+# --- synth / diagnose (issue 7: the model against measured data) -------------------
+def cmd_synth(args) -> int:
+    from ppg_sitl.ident import effects as fx
+    from ppg_sitl.ident.logs import write_csv
+    from ppg_sitl.ident.synth import synthesize
+
+    model = _model(args.vehicle)
+    try:
+        name, vals = fx.parse_hide(args.hide)
+        if name != "none":
+            fx.get(name)
+        s = synthesize(model, name, vals, manoeuvre=args.manoeuvre, duration_s=args.duration,
+                       noise=args.noise, seed=args.seed)
+    except (ValueError, RuntimeError) as exc:
+        raise CliError(str(exc)) from None
+    write_csv(args.out, s.log.t, s.log.inputs, s.log.channels)
+    hidden = ", ".join(f"{k}={v:.6g}" for k, v in s.truth.items())
+    print(f"wrote {args.out} ({len(s.log.t)} rows; hidden: {name}{(' ' + hidden) if hidden else ''})")
+    return 0
+
+
+def cmd_diagnose(args) -> int:
+    from ppg_sitl.ident.diagnose import diagnose
+    from ppg_sitl.ident.logs import LogError, read_log
+    from ppg_sitl.ident.overlay import write_overlay
+    from ppg_sitl.ident.report import text_summary, write_report
+
+    model = _model(args.vehicle)
+    try:
+        log = read_log(args.log, model.vehicle)
+    except LogError as exc:
+        raise CliError(str(exc)) from None
+    effects = args.effects.split(",") if args.effects else None
+    try:
+        d = diagnose(model, log, effects=effects, window_s=args.window, progress=not args.no_progress)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    if d.best is not None and d.cause not in ("none", "ambiguous"):
+        out = Path(args.overlay) if args.overlay else (
+            Path(args.report) / "overlay.yaml" if args.report else Path(Path(args.log).stem + "-overlay.yaml"))
+        out.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            write_overlay(out, args.vehicle, model.vehicle, d.cause,
+                          {k: v["value"] for k, v in d.parameters.items()},
+                          {k: v["sigma"] for k, v in d.parameters.items()}, source=Path(args.log).name)
+            d.overlay = str(out)
+        except ValueError as exc:
+            d.notes.append(str(exc))
+    if args.report:
+        write_report(d, args.report, source=Path(args.log).name)
+    if args.json:
+        print(json.dumps(d.to_json(), indent=2))
+    else:
+        print(text_summary(d))
+        if args.report:
+            print(f"report: {Path(args.report) / 'report.md'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from ppg_sitl.config.vehicle import VEHICLE_DIR
 
@@ -302,6 +363,30 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", help="output YAML (default: the package's vehicles/NAME.yaml)")
     c.add_argument("--max-nfev", type=ca.number(int, 1, 10**6, what="evaluations"), default=1500)
     c.set_defaults(func=cmd_calibrate)
+
+    sy = sub.add_parser("synth", help="measured-looking log of the model with one hidden effect")
+    sy.add_argument("--hide", default="none", help="EFFECT[:PARAM=VALUE,...] or none (default none)")
+    sy.add_argument("--manoeuvre", "--maneuver", default="rich",
+                    help="rich (default), collective-impulse, differential-impulse, differential-wave, "
+                         "left-step, none")
+    sy.add_argument("--duration", type=_finite(positive=True), default=120.0, help="s (default 120)")
+    sy.add_argument("--noise", default="default", choices=("low", "default", "high"))
+    sy.add_argument("--seed", type=int, default=0)
+    sy.add_argument("--vehicle", default="default")
+    sy.add_argument("--out", required=True, help="log CSV to write")
+    sy.set_defaults(func=cmd_synth)
+
+    dg = sub.add_parser("diagnose", help="replay a log, name what the model gets wrong, fit the extension")
+    dg.add_argument("log", help="CSV log (documented header) or .tlog")
+    dg.add_argument("--vehicle", default="default")
+    dg.add_argument("--json", action="store_true")
+    dg.add_argument("--report", help="directory for report.md and its PNGs")
+    dg.add_argument("--overlay", help="overlay YAML to write (default: REPORT/overlay.yaml or LOG-overlay.yaml)")
+    dg.add_argument("--effects", help="comma-separated subset of the library (default: all)")
+    dg.add_argument("--window", type=_finite(positive=True), default=30.0,
+                    help="shooting window, s (default 30)")
+    dg.add_argument("--no-progress", action="store_true", help="no progress bar")
+    dg.set_defaults(func=cmd_diagnose)
 
     v = sub.add_parser("vehicles", help="list the bundled vehicles")
     v.set_defaults(func=cmd_vehicles)

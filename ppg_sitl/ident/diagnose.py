@@ -26,7 +26,7 @@ from ppg_sitl.ident import effects as fx
 from ppg_sitl.ident import stats
 from ppg_sitl.ident.fit import Problem, fit_batch
 from ppg_sitl.ident.logs import Log
-from ppg_sitl.ident.replay import KCOL, Replay
+from ppg_sitl.ident.replay import ANCHORED, KCOL, Replay
 
 TRAIN_FRACTION = 0.6
 SCORE_MIN = 30.0
@@ -159,6 +159,26 @@ def _evaluate_factory(data: _Data, effs, part):
             res_all[i] = data.weighted(res, part)
         return res_all
     return evaluate
+
+
+def _plot_predictions(data: _Data, outs, variant, res) -> list:
+    """Predictions on every row (also between GPS samples), with the anchored channels'
+    window offsets as the comparison estimated them."""
+    preds = []
+    for rp, o, r in zip(data.reps, outs, res):
+        p = rp.predict(o, variant)
+        fit = rp.Y - r
+        for j, ch in enumerate(rp.channels):
+            if ch not in ANCHORED:
+                continue
+            for a, b in rp.windows:
+                d = fit[a:b, j] - p[a:b, j]
+                ok = np.isfinite(d)
+                if ok.any():
+                    off = float(np.mean(d[ok]))
+                    p[a:b, j] += off
+        preds.append(p)
+    return preds
 
 
 def _global_stage(problems, effs, model, evaluate, bar, keep: int = 1) -> None:
@@ -331,11 +351,12 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
     stats_before = _series_stats(data, res0, data.held)
     stats_after, gain, params = {}, {}, {}
     series = {"t": [rp.t for rp in data.reps], "Y": [rp.Y for rp in data.reps], "channels": present,
-              "nominal": [rp.Y - r for rp, r in zip(data.reps, res0)], "held": data.held}
+              "nominal": _plot_predictions(data, data.nominal_out, data.nominal, res0),
+              "held": data.held}
     if show is not None:
-        res1, _ = res_by[show.name]
+        res1, outs1 = res_by[show.name]
         stats_after = _series_stats(data, res1, data.held)
-        series["extended"] = [rp.Y - r for rp, r in zip(data.reps, res1)]
+        series["extended"] = _plot_predictions(data, outs1, _variant(data, fx.get(show.name), show.x), res1)
         for ch in present:
             b, a = stats_before.get(ch, {}), stats_after.get(ch, {})
             if not b:

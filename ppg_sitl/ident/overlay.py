@@ -1,0 +1,76 @@
+"""The fitted extension as a vehicle overlay: ``base:`` plus the changed keys.
+
+``ppg-sitl simulate --vehicle OVERLAY.yaml`` (and ``run``) load it onto its base
+(:func:`ppg_sitl.config.vehicle.load_vehicle`).  Effects the vehicle sections
+already describe change those keys (payload mass and inertia, line spring and
+damper, apparent-mass factors); the others go to its ``extensions`` section.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+from ppg_sitl.config.vehicle import VEHICLE_DIR, resolve_vehicle_path
+
+
+def overlay_mapping(vehicle, effect: str, values: dict[str, float]) -> dict:
+    """The keys an overlay changes for one fitted effect (``values``: parameter -> value)."""
+    v = values
+    if effect == "wind":
+        return {"extensions": {"wind_n_m_s": v["wind_n_m_s"], "wind_e_m_s": v["wind_e_m_s"],
+                               "wind_d_m_s": v["wind_d_m_s"]}}
+    if effect == "actuator_lag":
+        return {"extensions": {"brake_tau_s": max(v["brake_tau_s"], 0.0),
+                               "motor_tau_s": max(v["motor_tau_s"], 0.0)}}
+    if effect == "thrust_line":
+        return {"extensions": {"thrust_offset_m": v["offset_m"], "thrust_angle_deg": v["angle_deg"]}}
+    if effect == "imu_bias":
+        return {"extensions": {"gyro_bias_rad_s": [v[f"gyro_bias_{a}"] for a in "xyz"],
+                               "acc_bias_m_s2": [v[f"acc_bias_{a}"] for a in "xyz"]}}
+    if effect == "imu_misalignment":
+        return {"extensions": {"imu_misalignment_deg": [v["roll_deg"], v["pitch_deg"], v["yaw_deg"]]}}
+    if effect == "mass_error":
+        J = vehicle.mass.payload_inertia
+        s = v["payload_inertia_scale"]
+        return {"mass": {"payload_kg": v["payload_mass_kg"],
+                         "payload_inertia": {"xx": J.xx * s, "yy": J.yy * s, "zz": J.zz * s, "xz": J.xz * s}}}
+    if effect == "line_twist":
+        return {"joints": {"k": v["k"], "c": v["c"]}}
+    if effect == "apparent_mass":
+        am = vehicle.apparent_mass
+        return {"apparent_mass": {"scale_translation": [x * v["scale"] for x in am.scale_translation],
+                                  "scale_rotation": [x * v["scale"] for x in am.scale_rotation]}}
+    raise ValueError(f"{effect}: no vehicle overlay for this effect")
+
+
+def base_reference(vehicle_arg: str, out: Path) -> str:
+    """How the overlay names its base: a bundled name, or the base file's absolute path."""
+    p = resolve_vehicle_path(vehicle_arg)
+    if p.parent.resolve() == VEHICLE_DIR.resolve():
+        return p.stem
+    return str(p.resolve())
+
+
+def write_overlay(path: str | Path, vehicle_arg: str, vehicle, effect: str, values: dict,
+                  sigmas: dict | None = None, source: str = "") -> Path:
+    path = Path(path)
+    data = {"base": base_reference(vehicle_arg, path), "name": f"{vehicle.name}+{effect}",
+            "description": f"{vehicle.name} with the {effect} fitted by ppg-sitl diagnose"
+                           + (f" from {source}" if source else "")}
+    data.update(_plain(overlay_mapping(vehicle, effect, values)))
+    head = [f"# written by ppg-sitl diagnose{(' from ' + source) if source else ''}: {effect}"]
+    for k, val in values.items():
+        s = (sigmas or {}).get(k)
+        head.append(f"#   {k} = {val:.6g}" + (f" +- {s:.2g} (1 sigma)" if s is not None else ""))
+    path.write_text("\n".join(head) + "\n" + yaml.safe_dump(data, sort_keys=False, width=100))
+    return path
+
+
+def _plain(x):
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    return float(x)
