@@ -289,6 +289,8 @@ def parse_yaml(text: str, source: str = "<yaml>") -> Mission:
             m.items.append(it)
     m.source = source
     m.name = str(doc.get("name", Path(source).stem))
+    if "mission" in doc and "items" in doc:
+        raise MissionFileError(f"{source}: give 'mission' or 'items', not both")
     if "home" in doc:
         h = doc["home"]
         if not isinstance(h, list) or len(h) not in (3, 4):
@@ -309,15 +311,18 @@ def parse_yaml(text: str, source: str = "<yaml>") -> Mission:
         m.start_agl_m = _num(start["agl_m"], source, "start.agl_m", allow_nan=False)
     if "heading_deg" in start:
         m.start_heading_deg = _num(start["heading_deg"], source, "start.heading_deg", allow_nan=False)
-    m.disarmed_start = bool(start.get("disarmed", False))
+    if "disarmed" in start:
+        m.disarmed_start = bool(start["disarmed"])
+    # what this file gives overrides what a `mission:` it names gave
     wind = doc.get("wind") or {}
     if not isinstance(wind, dict):
         raise MissionFileError(f"{source}: field 'wind': expected a mapping")
-    m.wind = parse_wind(wind, f"{source}: wind")
+    m.wind = {**m.wind, **parse_wind(wind, f"{source}: wind")}
     params = doc.get("params") or {}
     if not isinstance(params, dict):
         raise MissionFileError(f"{source}: field 'params': expected a mapping NAME: VALUE")
-    m.params = {str(k).upper(): _num(v, source, f"params.{k}", allow_nan=False) for k, v in params.items()}
+    m.params = {**m.params, **{str(k).upper(): _num(v, source, f"params.{k}", allow_nan=False)
+                               for k, v in params.items()}}
     if "timeout_s" in doc:
         m.timeout_s = _num(doc["timeout_s"], source, "timeout_s", allow_nan=False)
     if "linger_s" in doc:
@@ -340,7 +345,7 @@ def parse_yaml(text: str, source: str = "<yaml>") -> Mission:
                 m.scenario[k] = _num(sc[k], source, f"scenario.{k}", allow_nan=False)
         if m.items:
             raise MissionFileError(f"{source}: a 'scenario' takes no 'items' or 'mission'")
-    elif not m.items:
+    elif not m.items and m.scenario is None:
         raise MissionFileError(f"{source}: needs 'mission', 'items' or 'scenario'")
     return m
 
