@@ -9,6 +9,7 @@ Flown (:data:`SUPPORTED_COMMANDS`, anything else is refused at upload with
 MAV_MISSION_UNSUPPORTED): NAV_WAYPOINT (param2 acceptance radius, 0 = WP_RADIUS),
 NAV_LOITER_UNLIM / NAV_LOITER_TURNS (param1 turns) / NAV_LOITER_TIME (param1
 seconds), param3 the radius (0 = LOITER_RAD; negative = counter-clockwise),
+NAV_LOITER_TO_ALT (circles, radius in param2, until within 5 m of its altitude),
 NAV_RETURN_TO_LAUNCH (to home, then a loiter there), NAV_LAND (a powered-off
 glide into the wind onto the item's position; latitude/longitude 0 = where the
 vehicle is), NAV_TAKEOFF (airborne already: climb or descend to its altitude
@@ -49,15 +50,17 @@ NAV_LOITER_TIME = M.MAV_CMD_NAV_LOITER_TIME
 NAV_RTL = M.MAV_CMD_NAV_RETURN_TO_LAUNCH
 NAV_LAND = M.MAV_CMD_NAV_LAND
 NAV_TAKEOFF = M.MAV_CMD_NAV_TAKEOFF
+NAV_LOITER_TO_ALT = M.MAV_CMD_NAV_LOITER_TO_ALT
 DO_JUMP = M.MAV_CMD_DO_JUMP
 DO_CHANGE_SPEED = M.MAV_CMD_DO_CHANGE_SPEED
 DO_LAND_START = M.MAV_CMD_DO_LAND_START
 
 NAV_COMMANDS = frozenset({NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME,
-                          NAV_RTL, NAV_LAND, NAV_TAKEOFF})
+                          NAV_LOITER_TO_ALT, NAV_RTL, NAV_LAND, NAV_TAKEOFF})
 SUPPORTED_COMMANDS = frozenset(NAV_COMMANDS | {DO_JUMP, DO_CHANGE_SPEED, DO_LAND_START})
 ABSOLUTE_FRAMES = frozenset({M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT})
-LOITER_COMMANDS = frozenset({NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME})
+LOITER_COMMANDS = frozenset({NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME, NAV_LOITER_TO_ALT})
+ALT_REACHED_M = 5.0  #: NAV_TAKEOFF / NAV_LOITER_TO_ALT: the altitude is reached within this
 
 
 @dataclass(frozen=True)
@@ -258,8 +261,10 @@ class MissionRunner:
             acc = it.param2 if it.param2 > 0 else wp_r
             return Target("waypoint", n, e, alt, prev, 0.0, 1, acc, it.seq)
         if cmd in LOITER_COMMANDS:
-            r = abs(it.param3) if it.param3 != 0 else lo_r
-            return Target("loiter", n, e, alt, None, r, -1 if it.param3 < 0 else 1, wp_r, it.seq)
+            pr = it.param2 if cmd == NAV_LOITER_TO_ALT else it.param3  # LOITER_TO_ALT: radius in param2
+            pr = pr if math.isfinite(pr) else 0.0
+            r = abs(pr) if pr != 0 else lo_r
+            return Target("loiter", n, e, alt, None, r, -1 if pr < 0 else 1, wp_r, it.seq)
         if cmd == NAV_RTL:
             alt = halt + float(self.params("RTL_ALT")) if self.params("RTL_ALT") > 0 else alt_msl
             return Target("loiter", hn, he, alt, None, lo_r, 1, wp_r, it.seq)
@@ -289,7 +294,7 @@ class MissionRunner:
         dist = math.hypot(dn, de)
         if tg.kind == "waypoint":
             if cmd == NAV_TAKEOFF:
-                arrived = abs(alt_msl - tg.alt_msl_m) < 5.0
+                arrived = abs(alt_msl - tg.alt_msl_m) < ALT_REACHED_M
             else:
                 arrived = dist <= tg.accept_m or self._passed(tg, pos_ne)
             if arrived:
@@ -316,6 +321,8 @@ class MissionRunner:
             if cmd == NAV_LOITER_TURNS and leg.angle >= 2 * math.pi * max(0.0, it.param1):
                 self._next(t, pos_ne, alt_msl, None, report=False)
             elif cmd == NAV_LOITER_TIME and t - leg.t_reached >= max(0.0, it.param1):
+                self._next(t, pos_ne, alt_msl, None, report=False)
+            elif cmd == NAV_LOITER_TO_ALT and abs(alt_msl - tg.alt_msl_m) < ALT_REACHED_M:
                 self._next(t, pos_ne, alt_msl, None, report=False)
         elif tg.kind == "land" and landed and not leg.reached:
             leg.reached = True

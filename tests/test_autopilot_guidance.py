@@ -36,7 +36,9 @@ from autopilot.mission import (
     parse_wpl,
 )
 from autopilot.nav import NavState
+from ppg_sitl.sitl.mavlink.dialect import mavlink as _M
 
+M_LOITER_TO_ALT = _M.MAV_CMD_NAV_LOITER_TO_ALT
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 
 
@@ -322,3 +324,20 @@ def test_fence_polygon_and_circle():
     assert f.breach((200.0, 0.0)) == ""
     assert "inclusion" in f.breach((600.0, 0.0))
     assert "exclusion" in f.breach((10.0, 10.0))
+
+
+def test_runner_loiter_to_alt_waits_for_the_altitude():
+    fr = LocalFrame(47.0, 8.0)
+    items = [_item(0, M_LOITER_TO_ALT, *fr.latlon(0.0, 0.0), alt=50.0, p1=0, p2=-70.0), _item(1, NAV_RTL)]
+    params = {"WP_RADIUS": 30.0, "LOITER_RAD": 80.0, "MIS_HOME_ITEM": 0, "RTL_ALT": 100.0}
+    reached = []
+    r = MissionRunner(items, fr, lambda: (0.0, 0.0, 488.0), params.__getitem__,
+                      MissionEvents(reached=reached.append))
+    r.start(None, (70.0, 0.0), 600.0)
+    tg = r.target()
+    assert tg.radius_m == 70.0 and tg.direction == -1 and tg.alt_msl_m == 538.0
+    r.update(0.0, (70.0, 0.0), 600.0, 9.0)
+    r.update(1.0, (69.0, 5.0), 600.0, 9.0)
+    assert reached == [0] and r.current == 0  # on the circle, still too high
+    r.update(2.0, (68.0, 10.0), 540.0, 9.0)
+    assert r.current == 1
