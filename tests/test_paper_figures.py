@@ -3,9 +3,16 @@
 The numbers are copied here from the paper (section 4.1 trim, Table 1,
 Appendix 2) so that the test does not depend on the package's own copy of
 them (``ppg_sitl/config/reference/ochi_watanabe_2011.yaml``, checked against these
-numbers below).  The matrix bounds are the normalised Frobenius differences
-||M - M_paper||_F / ||M_paper||_F with some margin over today's values
-(A_long 0.049, B_long 0.002, A_lat 0.0013, B_lat 0.0011, T 1e-4).
+numbers below).
+
+Appendix 2 is checked row by row (:func:`appendix_2_violations`): each row's
+difference ||M_i - P_i|| / ||P_i|| against a bound, and every entry larger than
+5 % of its row's norm, |M_ij - P_ij| / ||P_i||; the input matrices also column
+by column (the inputs' units differ, N and rad: a row of B is dominated by the
+brake column and would not see the thrust column).  The rows and entries the
+calibrated model does not match today are named in UNMATCHED with their own
+bound and the reason; a test perturbs the model's matrices to show that the
+check rejects a lost row or column.
 """
 
 from __future__ import annotations
@@ -28,6 +35,8 @@ OSCILLATORY = [  # (block, name, eigenvalue, wn, zeta)
     ("lateral", "Dutch roll", complex(-0.224, 0.721), 0.755, 0.297),
 ]
 FIRST_ORDER = {"longitudinal": [-1.96, -0.557], "lateral": [-121.0, -1.35, 0.0]}
+WN_RTOL = 0.01  #: natural frequencies, relative
+ZETA_RTOL = 0.02  #: damping ratios, relative (zeta = 0.0297 -> 0.0291 .. 0.0303)
 
 # --- Appendix 2 ----------------------------------------------------------------------
 # longitudinal states [u_c w_c q_c theta_c q_pc theta_pc], inputs [F_pthX delta_e]
@@ -77,8 +86,40 @@ T_LAT = np.array([
 ])
 PAPER = {"A_long": A_LONG, "B_long": B_LONG, "T_long": T_LONG,
          "A_lat": A_LAT, "B_lat": B_LAT, "T_lat": T_LAT}
-BOUNDS = {"A_long": 0.06, "B_long": 0.01, "A_lat": 0.01, "B_lat": 0.01, "T_long": 0.002,
-          "T_lat": 0.002}
+#: default bounds, relative to the row's norm (or the column's, for B), a margin over today's
+#: worst matched row and entry (A_long q_c row 1.95 %, entries 1.0 %; A_lat 0.81 %, 0.69 %;
+#: B_long 0.27 %, 0.13 %; B_lat 0.10 %; T 1e-4)
+ROW_BOUND = {"A_long": 0.03, "B_long": 0.005, "A_lat": 0.015, "B_lat": 0.003, "T_long": 0.001,
+             "T_lat": 0.001}
+ENTRY_BOUND = {"A_long": 0.015, "B_long": 0.005, "A_lat": 0.01, "B_lat": 0.003, "T_long": 0.001,
+               "T_lat": 0.001}
+ENTRY_SHARE = 0.05  #: entries above this share of their row's (column's) norm are checked one by one
+_A_LONG_WHY = ("not matched by the calibrated parameter set: calibrate fits every dynamic entry of "
+               "Appendix 2 and the Table 1 eigenvalues at once with the trim imposed exactly, and "
+               "this is where its residual lies (cause in the paper's unpublished parameters not "
+               "identified)")
+#: (matrix, "row"|"col", index, entry index or None) -> (bound, reason); today's value in the reason
+UNMATCHED = {
+    ("A_long", "row", 0, None): (0.12, "u_c-dot row 10.5 %; " + _A_LONG_WHY),
+    ("A_long", "row", 0, 2): (0.06, "u_c-dot row, q_c column 2.297 vs 2.484 (4.8 %)"),
+    ("A_long", "row", 0, 3): (0.11, "u_c-dot row, theta_c column -2.52 vs -2.88 (9.2 %)"),
+    ("A_long", "row", 1, None): (0.25, "w_c-dot row 21.8 %; " + _A_LONG_WHY),
+    ("A_long", "row", 1, 0): (0.04, "w_c-dot row, u_c column -0.299 vs -0.231 (3.1 %)"),
+    ("A_long", "row", 1, 2): (0.055, "w_c-dot row, q_c column 1.064 vs 1.159 (4.3 %)"),
+    ("A_long", "row", 1, 3): (0.21, "w_c-dot row, theta_c column -0.46 vs -0.86 (18.5 %)"),
+    ("A_long", "row", 1, 4): (0.055, "w_c-dot row, q_pc column 0.031 vs 0.122 (4.2 %)"),
+    ("A_long", "row", 1, 5): (0.11, "w_c-dot row, theta_pc column 0.188 vs 0.387 (9.2 %)"),
+    ("A_long", "row", 4, None): (0.045, "q_pc-dot row 3.5 %; " + _A_LONG_WHY),
+    ("A_long", "row", 4, 3): (0.035, "q_pc-dot row, theta_c column 0.55 vs 1.05 (2.9 %)"),
+    ("A_long", "row", 4, 5): (0.02, "q_pc-dot row, theta_pc column -16.12 vs -15.84 (1.6 %)"),
+    ("B_long", "col", 0, None): (0.35, "thrust column 30.5 %: the thrust enters each row through "
+                                 "E^-1 and the payload's thrust line, which the fit weighs at "
+                                 "1e-3 of the brake column; " + _A_LONG_WHY),
+    ("B_long", "col", 0, 0): (0.06, "thrust column, u_c-dot 1.19e-3 vs 1.30e-3 (4.3 %)"),
+    ("B_long", "col", 0, 1): (0.21, "thrust column, w_c-dot 3.9e-4 vs 8.2e-4 (17.7 %)"),
+    ("B_long", "col", 0, 2): (0.035, "thrust column, q_c-dot 1.37e-3 vs 1.42e-3 (2.4 %)"),
+    ("B_long", "col", 0, 4): (0.29, "thrust column, q_pc-dot -0.00067 vs -0.00127 (24.4 %)"),
+}
 
 
 @pytest.fixture(scope="module")
@@ -118,8 +159,10 @@ def test_oscillatory_modes_table_1(default):
         z_m = -mine.real / wn_m
         print(f"{blk:12s} {name:18s} {mine.real:+.4f} {mine.imag:+.4f}i  wn {wn_m:.4f} ({wn})  "
               f"zeta {z_m:.4f} ({zeta})")
-        assert abs(wn_m - wn) < 0.05 * wn, name
-        assert abs(z_m - zeta) < 0.03, name
+        # relative bounds: Table 1 prints 3 significant figures (rounding <= 0.17 % of 0.0297);
+        # today's worst: wn 0.13 %, zeta 0.4 % (relative yawing 0.0298 vs 0.0297)
+        assert abs(wn_m - wn) <= WN_RTOL * wn, name
+        assert abs(z_m - zeta) <= ZETA_RTOL * zeta, name
         # and ppg_sitl.analysis.linear.modes gives it the paper's name
         assert (blk, name) in named
         assert abs(named[(blk, name)].eigenvalue - mine) < 1e-9
@@ -140,16 +183,82 @@ def test_first_order_modes_table_1(default):
                 assert abs(mine - paper) < 0.1 * abs(paper)
 
 
-def test_appendix_2_matrices(default):
+def _lines_checked(M, P, name, axis):
+    """Violations of the row (axis "row") or column ("col") checks of matrix ``name``."""
+    out = []
+    if axis == "col":
+        M, P = M.T, P.T
+    scale = max(float(np.max(np.abs(M))), 1.0)
+    for i in range(P.shape[0]):
+        n = float(np.linalg.norm(P[i]))
+        if n == 0.0:  # a row of zeros (a kinematic row of B): ours is zero too
+            if float(np.max(np.abs(M[i]))) > 1e-9 * scale:
+                out.append(f"{name} {axis} {i}: paper 0, ours {M[i]}")
+            continue
+        bound, _ = UNMATCHED.get((name, axis, i, None), (ROW_BOUND[name], ""))
+        rel = float(np.linalg.norm(M[i] - P[i])) / n
+        if not rel <= bound:
+            out.append(f"{name} {axis} {i}: difference {rel:.4f} of its norm > {bound}")
+        for j in np.flatnonzero(np.abs(P[i]) > ENTRY_SHARE * n):
+            bound, _ = UNMATCHED.get((name, axis, i, int(j)), (ENTRY_BOUND[name], ""))
+            rel = abs(float(M[i, j] - P[i, j])) / n
+            if not rel <= bound:
+                out.append(f"{name} {axis} {i} entry {j}: {M[i, j]:.5g} vs {P[i, j]:.5g}, "
+                           f"{rel:.4f} of the norm > {bound}")
+    return out
+
+
+def appendix_2_violations(ours: dict) -> list[str]:
+    """Every row (and for B every column) of ours against Appendix 2; [] when all hold."""
+    out = []
+    for name, P in PAPER.items():
+        M = np.asarray(ours[name], float)
+        if M.shape != P.shape:
+            out.append(f"{name}: shape {M.shape} != {P.shape}")
+            continue
+        out += _lines_checked(M, P, name, "row")
+        if name.startswith("B_"):
+            out += _lines_checked(M, P, name, "col")
+    return out
+
+
+def test_appendix_2_row_by_row(default):
     _, _, _, _, ours = default
-    errs = {}
-    for k, ref in PAPER.items():
-        assert ours[k].shape == ref.shape
-        errs[k] = float(np.linalg.norm(ours[k] - ref) / np.linalg.norm(ref))
-    print("||M - M_paper||_F / ||M_paper||_F: "
-          + ", ".join(f"{k} {v:.4f}" for k, v in errs.items()))
-    for k, v in errs.items():
-        assert v < BOUNDS[k], f"{k}: normalised difference {v:.4f} above {BOUNDS[k]}"
+    for name, P in PAPER.items():
+        rows = [float(np.linalg.norm(ours[name][i] - P[i]) / np.linalg.norm(P[i]))
+                for i in range(P.shape[0]) if np.linalg.norm(P[i]) > 0]
+        print(f"{name}: row differences " + " ".join(f"{r:.4f}" for r in rows))
+    bad = appendix_2_violations(ours)
+    assert not bad, "\n".join(bad)
+    # every named exception is still needed (else its bound hides a regression): today's value
+    # is above the default bound
+    for (name, axis, i, j), (bound, why) in UNMATCHED.items():
+        M, P = (ours[name], PAPER[name]) if axis == "row" else (ours[name].T, PAPER[name].T)
+        n = float(np.linalg.norm(P[i]))
+        rel = (float(np.linalg.norm(M[i] - P[i])) if j is None else abs(float(M[i, j] - P[i, j]))) / n
+        default_bound = (ROW_BOUND if j is None else ENTRY_BOUND)[name]
+        assert default_bound < rel <= bound, (name, axis, i, j, rel, why)
+
+
+@pytest.mark.parametrize("change", ["A_lat roll-moment row zeroed", "B_long thrust column zeroed",
+                                    "A_lat yaw-moment row x1.05", "A_long theta_c column of q_c-dot x0.9",
+                                    "B_lat sign", "T_long entry"])
+def test_appendix_2_check_rejects_a_changed_model(default, change):
+    _, _, _, _, ours = default
+    bad = {k: np.array(v, float) for k, v in ours.items()}
+    if change == "A_lat roll-moment row zeroed":
+        bad["A_lat"][1, :] = 0.0
+    elif change == "B_long thrust column zeroed":
+        bad["B_long"][:, 0] = 0.0
+    elif change == "A_lat yaw-moment row x1.05":
+        bad["A_lat"][2, :] *= 1.05
+    elif change == "A_long theta_c column of q_c-dot x0.9":
+        bad["A_long"][2, 3] *= 0.9
+    elif change == "B_lat sign":
+        bad["B_lat"] *= -1.0
+    elif change == "T_long entry":
+        bad["T_long"][0, 2] *= 1.01
+    assert appendix_2_violations(bad), change
 
 
 def test_package_reference_copy_matches_paper():
