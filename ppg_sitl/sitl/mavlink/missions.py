@@ -54,6 +54,8 @@ class MissionStore:
         self._items: dict[int, list[MissionItem]] = {0: [], 1: [], 2: []}
         self.current = 0
         self.supported_commands: set[int] | None = None  #: None = accept every command
+        self.mission_state = 0  #: MAV_MISSION_STATE for MISSION_CURRENT, kept by the autopilot (0 unknown)
+        self.mission_mode = 0  #: MISSION_CURRENT.mission_mode: 1 in mission mode, 2 suspended (0 unknown)
         self.on_change: Callable[[int], None] | None = None
 
     def items(self, mission_type: int = 0) -> list[MissionItem]:
@@ -223,7 +225,8 @@ class MissionProtocol:
 
     def current_msg(self):
         n = len(self.store.items(0))
-        return M.MAVLink_mission_current_message(self.store.current if n else 0, n, 0, 0)
+        return M.MAVLink_mission_current_message(self.store.current if n else 0, n, self.store.mission_state,
+                                                 self.store.mission_mode)
 
     def poll(self, t: float) -> None:
         """Re-request a missing item every ITEM_TIMEOUT_S; cancel after PROTOCOL_TIMEOUT_S of silence."""
