@@ -1,0 +1,157 @@
+"""MAVLink telemetry logs (.tlog, as ``ppg-sitl run`` or MAVProxy writes them) as a :class:`Log`.
+
+The IMU messages set the time base: HIGHRES_IMU, else SCALED_IMU (mg, mrad/s), else
+RAW_IMU (read as SCALED_IMU: ArduPilot's SITL scales it so).  The other messages are
+placed on the IMU row at or just after their own time and left empty elsewhere:
+
+* ATTITUDE: roll, pitch, yaw (rad)
+* GLOBAL_POSITION_INT: vn, ve, vd (cm/s), and north_m, east_m, down_m from lat/lon/alt
+  about the first fix (flat earth)
+* GPS_RAW_INT: position, when no GLOBAL_POSITION_INT came
+* VFR_HUD: airspeed (its time: the latest timestamped message before it)
+* SERVO_OUTPUT_RAW: the inputs (channel functions 1 left brake, 2 right brake, 3 throttle as
+  ``ppg-sitl run`` sets them, ``(pwm - trim) / (max - trim)`` with trim 1000, max 2000), held
+  between messages; brake commands are scaled by the vehicle's ``brakes.max_deflection`` and
+  replayed through its servo slew rate.
+
+Times come from the messages' own ``time_usec`` / ``time_boot_ms`` (simulated time), not
+from the tlog's wall-clock stamps.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ppg_sitl.ident.logs import Log, LogError, validate
+
+SERVO_TRIM, SERVO_MAX = 1000.0, 2000.0
+SERVO_LEFT, SERVO_RIGHT, SERVO_THROTTLE = 1, 2, 3  # servoN_raw
+EARTH_R_M = 6378137.0
+
+
+def _servo(pwm: float) -> float:
+    if pwm <= 0:
+        return 0.0
+    return min(max((pwm - SERVO_TRIM) / (SERVO_MAX - SERVO_TRIM), 0.0), 1.0)
+
+
+def read_tlog(path: str | Path, vehicle=None) -> Log:
+    from pymavlink import mavutil
+
+    path = Path(path)
+    src = path.name
+    if not path.is_file():
+        raise LogError(f"{path}: file not found")
+    try:
+        mav = mavutil.mavlink_connection(str(path), dialect="common", robust_parsing=True)
+    except Exception as exc:  # pragma: no cover - pymavlink's own errors
+        raise LogError(f"{src}: not readable as a tlog: {exc}") from None
+    imu = {"HIGHRES_IMU": [], "SCALED_IMU": [], "RAW_IMU": []}
+    att, gpi, gps, hud, servo = [], [], [], [], []
+    last_t = None
+    count = 0
+    while True:
+        try:
+            m = mav.recv_match(blocking=False)
+        except Exception as exc:
+            raise LogError(f"{src}: unreadable MAVLink data after message {count}: {exc}") from None
+        if m is None:
+            break
+        count += 1
+        typ = m.get_type()
+        if typ == "BAD_DATA":
+            continue
+        t = None
+        if hasattr(m, "time_usec"):
+            t = m.time_usec * 1e-6
+        elif hasattr(m, "time_boot_ms"):
+            t = m.time_boot_ms * 1e-3
+        if typ == "HIGHRES_IMU":
+            imu[typ].append((t, m.xgyro, m.ygyro, m.zgyro, m.xacc, m.yacc, m.zacc, count))
+        elif typ in ("SCALED_IMU", "RAW_IMU"):
+            imu[typ].append((t, m.xgyro * 1e-3, m.ygyro * 1e-3, m.zgyro * 1e-3, m.xacc * 9.80665e-3,
+                             m.yacc * 9.80665e-3, m.zacc * 9.80665e-3, count))
+        elif typ == "ATTITUDE":
+            att.append((t, m.roll, m.pitch, m.yaw))
+        elif typ == "GLOBAL_POSITION_INT":
+            gpi.append((t, m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3, m.vx * 1e-2, m.vy * 1e-2, m.vz * 1e-2))
+        elif typ == "GPS_RAW_INT":
+            if m.fix_type >= 3:
+                gps.append((t, m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3))
+        elif typ == "VFR_HUD":
+            if last_t is not None:
+                hud.append((last_t, m.airspeed))
+        elif typ == "SERVO_OUTPUT_RAW":
+            servo.append((t, _servo(m.servo1_raw), _servo(m.servo2_raw), _servo(m.servo3_raw), count))
+        if t is not None:
+            last_t = t
+    kind = next((k for k in ("HIGHRES_IMU", "SCALED_IMU", "RAW_IMU") if imu[k]), None)
+    if kind is None:
+        raise LogError(f"{src}: no HIGHRES_IMU, SCALED_IMU or RAW_IMU message: the IMU is required")
+    if not servo:
+        raise LogError(f"{src}: no SERVO_OUTPUT_RAW message: the inputs are required")
+    I = np.array(imu[kind], float)
+    # time bases restart (a reboot): keep the messages in log order, require increasing time
+    d = np.diff(I[:, 0])
+    bad = np.nonzero(d <= 0)[0]
+    if len(bad):
+        # duplicates of one sample (two links) are dropped; a step back is an error
+        keep = np.concatenate([[True], d > 0])
+        back = np.nonzero(d < 0)[0]
+        if len(back):
+            k = int(back[0]) + 1
+            raise LogError(f"{src}: {kind} time goes back at message {int(I[k, 7])}: "
+                           f"{I[k, 0]:.6f} s after {I[k - 1, 0]:.6f} s")
+        I = I[keep]
+    t = I[:, 0]
+    n = len(t)
+
+    def place(rows, cols):
+        out = [np.full(n, np.nan) for _ in cols]
+        if not rows:
+            return out
+        R = np.array(rows, float)
+        idx = np.searchsorted(t, R[:, 0], side="left")
+        ok = idx < n
+        for j, c in enumerate(cols):
+            out[j][idx[ok]] = R[ok, c]
+        return out
+
+    ch = {}
+    ch["gyro_x"], ch["gyro_y"], ch["gyro_z"] = I[:, 1], I[:, 2], I[:, 3]
+    ch["acc_x"], ch["acc_y"], ch["acc_z"] = I[:, 4], I[:, 5], I[:, 6]
+    if att:
+        ch["roll"], ch["pitch"], ch["yaw"] = place(att, (1, 2, 3))
+    alt0 = 1000.0
+    pos_src = gpi if gpi else gps
+    if pos_src:
+        P = np.array(pos_src, float)
+        lat0, lon0, alt0 = P[0, 1], P[0, 2], P[0, 3]
+        rows = [(r[0], math.radians(r[1] - lat0) * EARTH_R_M,
+                 math.radians(r[2] - lon0) * EARTH_R_M * math.cos(math.radians(lat0)), -(r[3] - alt0))
+                for r in P]
+        ch["north_m"], ch["east_m"], ch["down_m"] = place(rows, (1, 2, 3))
+    if gpi:
+        ch["vn"], ch["ve"], ch["vd"] = place(gpi, (4, 5, 6))
+    if hud:
+        (ch["airspeed"],) = place(hud, (1,))
+    S = np.array(servo, float)
+    j = np.searchsorted(S[:, 0], t, side="right") - 1
+    if np.any(j < 0):
+        first = int(np.nonzero(j >= 0)[0][0]) if np.any(j >= 0) else n
+        if first >= n:
+            raise LogError(f"{src}: SERVO_OUTPUT_RAW starts after the last IMU sample")
+        t, I = t[first:], I[first:]
+        ch = {k: v[first:] for k, v in ch.items()}
+        j = j[first:]
+        n = len(t)
+    max_defl = vehicle.brakes.max_deflection if vehicle is not None else 0.25
+    inputs = np.column_stack([S[j, 3], S[j, 1] * max_defl, S[j, 2] * max_defl])
+    log = validate(t - t[0], inputs, True, ch, src, lambda i: f"{kind} message {int(I[i, 7])}")
+    log.alt0_m = float(alt0)
+    log.brake_rate = float(vehicle.brakes.rate_per_s) if vehicle is not None else 1.0
+    log.source = src
+    return log
