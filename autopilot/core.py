@@ -158,6 +158,7 @@ class Autopilot:
         if store is not None:
             store.supported_commands = set(SUPPORTED_COMMANDS)
             store.on_change = self._mission_changed
+            self._mission_state(M.MISSION_STATE_NOT_STARTED if store.items(0) else M.MISSION_STATE_NO_MISSION, 0)
 
     def on_failsafe(self, kind: str, active: bool) -> None:
         if kind == "gcs":
@@ -226,6 +227,8 @@ class Autopilot:
                 return False
         if mode == GUIDED and self._guided is None:
             pass  # a loiter where it is, until a target comes
+        if mode != AUTO and self.mode == AUTO and self.runner is not None and not self.mission_complete:
+            self._mission_state(M.MISSION_STATE_PAUSED, 2)
         if mode != self.mode or mode in (LOITER, LAND):
             self.mode = mode
             self._need_target = True
@@ -279,6 +282,9 @@ class Autopilot:
         self.runner = None
         self.mission_complete = False
         self._mission_current = -1
+        store = self._store()
+        self._mission_state(M.MISSION_STATE_NOT_STARTED if store is not None and store.items(0)
+                            else M.MISSION_STATE_NO_MISSION, 0)
         if self.mode == AUTO:
             self._need_target = True
 
@@ -292,6 +298,7 @@ class Autopilot:
                            complete=self._on_complete)
         self.runner = MissionRunner(items, self.frame, self.home, self._param, ev)
         self.mission_complete = False
+        self._mission_state(M.MISSION_STATE_ACTIVE, 1)
         start = seq
         if start is None and store is not None and store.current > self.runner.first:
             start = store.current  # resume where it was
@@ -313,6 +320,17 @@ class Autopilot:
 
     def _on_complete(self) -> None:
         self.mission_complete = True
+        self._mission_state(M.MISSION_STATE_COMPLETE, 1)
+        proto = getattr(self.process, "mission_proto", None)
+        if proto is not None:
+            self._send(proto.current_msg())
+
+    def _mission_state(self, state: int, mode: int) -> None:
+        """MISSION_CURRENT's mission_state / mission_mode (kept in the mission store)."""
+        store = self._store()
+        if store is not None:
+            store.mission_state = state
+            store.mission_mode = mode
 
     def _set_speed(self, speed: float) -> None:
         v = self.values

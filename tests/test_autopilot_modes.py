@@ -182,12 +182,19 @@ def test_auto_flies_the_box_and_reports_progress():
     rig.upload(BOX + [(M.MAV_CMD_DO_CHANGE_SPEED, 0, 0, 0, 1, 9.0, -1), (M.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 0, 0, 0, 0, 0)])
     assert rig.command(M.MAV_CMD_MISSION_START, 0, 0) == M.MAV_RESULT_ACCEPTED
     assert rig.ap.mode == AUTO
+    assert rig.run(100.0, until=lambda: 0 in rig.reached())
+    assert rig.proc.missions.mission_state == M.MISSION_STATE_ACTIVE
+    rig.proc.modes.request(LOITER)
+    assert rig.proc.missions.mission_state == M.MISSION_STATE_PAUSED
+    rig.proc.modes.request(AUTO)  # resumes at the current item
     assert rig.run(900.0, until=lambda: 5 in rig.reached())
     assert rig.reached() == [0, 1, 2, 3, 4, 5]
     cur = [m.seq for m in rig.proc.sent if m.get_type() == "MISSION_CURRENT"]
     assert cur[:4] == [0, 1, 2, 3] and cur[-1] == 5
     assert rig.ap.guidance.speed_m_s == 9.0
     assert rig.ap.mission_complete and "Mission complete" in rig.proc.texts()
+    last = [m for m in rig.proc.sent if m.get_type() == "MISSION_CURRENT"][-1]
+    assert last.mission_state == M.MISSION_STATE_COMPLETE and last.total == 6
     rig.run(200.0)
     assert abs(rig.dist_from(0.0, 0.0) - 80.0) < 8.0  # loitering at home
     assert rig.ap.target.alt_msl_m == HOME[2] + 100.0  # RTL_ALT
