@@ -24,6 +24,9 @@ import time
 
 REPORT = "MAVSDK-LOSSY-REPORT "
 N_ITEMS = 20
+#: MAVSDK gives up an item after 4 resends (its transfer's retries): at 30 % loss each way that
+#: fails one 20-item download in two, so the client, as an app would, tries a transfer again
+UPLOAD_TRIES, DOWNLOAD_TRIES = 4, 8
 
 
 def mission_items(n: int = N_ITEMS, salt: int = 0) -> list[dict]:
@@ -65,22 +68,25 @@ async def _mavsdk_client(port: int, rounds: int) -> dict:
         mis = MissionRawAsync(system)
         for r in range(rounds):
             items = mission_items(salt=r + 1)
-            res: dict = {}
+            res: dict = {"upload_errors": [], "download_errors": [], "sent": items}
             t0 = time.monotonic()
-            try:
-                await asyncio.wait_for(mis.upload_mission([MissionItem(**it) for it in items]), 30)
-                res["upload"] = "ok"
-            except Exception as exc:  # noqa: BLE001 - recorded for the test to judge
-                res["upload"] = f"{type(exc).__name__}: {exc}"
+            for _ in range(UPLOAD_TRIES):  # an app whose transfer failed tries again
+                try:
+                    await asyncio.wait_for(mis.upload_mission([MissionItem(**it) for it in items]), 30)
+                    res["upload"] = "ok"
+                    break
+                except Exception as exc:  # noqa: BLE001 - recorded for the test to judge
+                    res["upload_errors"].append(f"{type(exc).__name__}: {exc}")
             res["upload_s"] = round(time.monotonic() - t0, 2)
             t0 = time.monotonic()
-            try:
-                got = await asyncio.wait_for(mis.download_mission(), 30)
-                res["download"] = [{k: getattr(g, k) for k in items[0]} for g in got]
-            except Exception as exc:  # noqa: BLE001
-                res["download_error"] = f"{type(exc).__name__}: {exc}"
+            for _ in range(DOWNLOAD_TRIES):
+                try:
+                    got = await asyncio.wait_for(mis.download_mission(), 30)
+                    res["download"] = [{k: getattr(g, k) for k in items[0]} for g in got]
+                    break
+                except Exception as exc:  # noqa: BLE001
+                    res["download_errors"].append(f"{type(exc).__name__}: {exc}")
             res["download_s"] = round(time.monotonic() - t0, 2)
-            res["sent"] = items
             out["rounds"].append(res)
         return out
     finally:
@@ -256,7 +262,7 @@ def test_qgc_like_client_uploads_and_downloads_through_a_lossy_link(lossy_vehicl
             assert ok, attempts
             _assert_same(_stored(v), sent)
             got = None
-            for _ in range(4):
+            for _ in range(10):  # at 30 % loss QGC's read fails about one time in two (measured)
                 got = client.download()
                 if got is not None:
                     break
@@ -290,11 +296,18 @@ def test_mavsdk_uploads_and_downloads_through_a_lossy_link(lossy_vehicle, tmp_pa
     rep = json.loads(lines[-1][len(REPORT):])
     assert "error" not in rep, rep
     assert len(rep["rounds"]) == rounds
+    first_time = 0
     for res in rep["rounds"]:
-        brief = {k: res.get(k) for k in ("upload", "upload_s", "download_error", "download_s")}
-        assert res["upload"] == "ok", brief
+        brief = {k: res.get(k) for k in ("upload_errors", "upload_s", "download_errors", "download_s")}
+        # a transfer may time out (MAVSDK ran out of retries on a lost datagram), never be refused:
+        # before the fix the duplicate last item after a lost final ACK was answered DENIED
+        for err in res["upload_errors"] + res["download_errors"]:
+            assert "TIMEOUT" in err, brief
+        assert res.get("upload") == "ok", brief
+        first_time += not res["upload_errors"]
         assert "download" in res, brief
         _assert_same(res["download"], res["sent"])
+    assert first_time >= rounds - 1, rep["rounds"]
     _assert_same(_stored(v), rep["rounds"][-1]["sent"])
     assert relay.counts["up_dropped"] > 0 and relay.counts["down_dropped"] > 0
     assert v.alive()
