@@ -140,6 +140,11 @@ class Autopilot:
         return self.mode.custom_mode
 
     @property
+    def fence_breached(self) -> bool:
+        """The geofence failsafe is active (SYS_STATUS clears its GEOFENCE health bit)."""
+        return self.failsafes.active["fence"]
+
+    @property
     def nav(self):
         """The estimate, once it has converged (the process reports it); else None."""
         n = self.nav_state

@@ -302,6 +302,7 @@ def test_rc_loss_in_manual_and_battery_and_fence():
     rig.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, 0, lat, lon, 150)
     assert rig.run(300.0, until=lambda: rig.ap.mode == RTL)
     assert any("geofence: outside the inclusion fence" in t for t in rig.proc.texts())
+    assert rig.ap.fence_breached
     assert abs(rig.plant.pos[0]) < 320.0
 
 
