@@ -185,7 +185,10 @@ class VehicleTelemetry:
             health &= ~M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
         if p.failed or health != present:
             health &= ~M.MAV_SYS_STATUS_PREARM_CHECK
-        health |= M.MAV_SYS_STATUS_GEOFENCE  # no fence, never breached: MAVProxy says "fence breach" when clear
+        # the geofence bit is healthy unless the autopilot reports a breach (MAVProxy says "fence
+        # breach" when the bit is clear)
+        if not getattr(p.autopilot, "fence_breached", False):
+            health |= M.MAV_SYS_STATUS_GEOFENCE
         b = act.battery
         rem = int(round(100 * fin(b.remaining)))
         return M.MAVLink_sys_status_message(present, enabled, health, 0, u16(fin(b.voltage_V) * 1000),
