@@ -183,3 +183,20 @@ def test_modes_through_every_mechanism_and_gcs_loss_failsafe():
                 texts.append(m.text)
         assert any("Failsafe: GCS link lost; RTL" in t for t in texts), texts
         assert current_mode(v) == px4(4, 5)
+
+
+def test_home_line_of_a_wpl_file_is_not_flown():
+    """MAVProxy's `wp load` sends line 0 (home, absolute frame, current) as item 0: skipped."""
+    with start() as v:
+        assert v.upload_mission(str(MISSIONS / "figure-eight.waypoints")) == M.MAV_MISSION_ACCEPTED
+        ack = None
+        for _ in range(40):
+            ack = v.command_long(M.MAV_CMD_MISSION_START, 0, 0)
+            if ack is not None and ack.result == M.MAV_RESULT_ACCEPTED:
+                break
+            time.sleep(0.2)
+        assert ack.result == M.MAV_RESULT_ACCEPTED and current_mode(v) == px4(4, 4)
+        cur = v.wait("MISSION_CURRENT", 30.0, cond=lambda m: m.mission_state == M.MISSION_STATE_ACTIVE)
+        assert cur is not None and cur.seq == 1
+        m = v.wait("MISSION_ITEM_REACHED", 300.0)
+        assert m is not None and m.seq == 1
