@@ -143,6 +143,7 @@ class Recorder:
         sc = self.mission.scenario
         if sc is not None:  # the step was commanded (AUTO accepted) and flown for its duration
             return (self.scenario_t0 is not None and self.auto_result == M.MAV_RESULT_ACCEPTED
+                    and self.arm_result == M.MAV_RESULT_ACCEPTED
                     and self.t >= self.scenario_t0 + sc["duration_s"])
         if self.auto_t is None:
             return False

@@ -37,6 +37,7 @@ from ppg_sitl.fly.report import Report, build_report
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M
 
 PX4_MAIN_MANUAL, PX4_MAIN_AUTO, PX4_AUTO_MISSION = 1, 4, 4
+ARM_WAIT_S = 120.0  #: simulated seconds of refused arming before flying on disarmed
 STARTUP_WALL_S = 180.0  #: a cold compiled-kernel cache takes ~25-60 s to the first packet on a loaded machine
 EARTH_R = 6378137.0
 
@@ -281,6 +282,9 @@ def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_lim
             check_alive()
             link.pump(0.05)
             link.heartbeat()
+        # armed before the step's waypoint is placed: arming waits for the estimator (the glide
+        # goes on meanwhile), and the waypoint's bearing is taken from where the step starts
+        _arm(link, rec, check_alive, say)
         lat, lon, alt, _, _, _, yaw = rec.last[1:8]
         items = scenario_items(sc, lat, lon, alt, math.degrees(yaw))
         rec.set_items(items, scenario_t0=None)
@@ -300,8 +304,8 @@ def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_lim
     say(f"uploaded {len(items)} items at t={rec.t:.1f} s")
 
     # 3. arm, then AUTO (DO_SET_MODE in PX4's layout; MISSION_START if refused)
-    ack = link.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, idle=check_alive)
-    rec.arm_result = None if ack is None else int(ack.result)
+    if m.scenario is None:
+        _arm(link, rec, check_alive, say)
     ack = link.command_long(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                             PX4_MAIN_AUTO, PX4_AUTO_MISSION, idle=check_alive)
     if ack is None or ack.result != M.MAV_RESULT_ACCEPTED:
@@ -345,6 +349,25 @@ def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_lim
             break
     rec.end_wall = time.monotonic()
     say(rec.progress_line() + f"  -> {rec.end_reason}")
+
+
+def _arm(link: GcsLink, rec: Recorder, check_alive, say, wait_sim_s: float = ARM_WAIT_S) -> None:
+    """Arm as an operator would: again once a simulated second while it is refused (the arming
+    checks wait for a GPS fix and the estimator), for up to ``wait_sim_s``."""
+    t_end = rec.t + wait_sim_s
+    while True:
+        ack = link.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, idle=check_alive)
+        rec.arm_result = None if ack is None else int(ack.result)
+        if rec.arm_result == M.MAV_RESULT_ACCEPTED or rec.arm_result == M.MAV_RESULT_UNSUPPORTED:
+            return
+        if rec.t >= t_end:
+            say(f"arming refused for {wait_sim_s:.0f} s: {'; '.join(link.statustexts[-2:])}")
+            return
+        t_next = rec.t + 1.0
+        while rec.t < t_next:
+            check_alive()
+            link.pump(0.05)
+            link.heartbeat()
 
 
 def _result_name(r) -> str:
