@@ -4,8 +4,9 @@
   (array-based, np.linalg.solve) implementation at 16 states, inputs, winds
   and extra loads, saved before the fast path was written: every public
   function must still reproduce them to round-off.
-* The fused :func:`derivatives` must agree with the reference path
-  :func:`eom` + ``numpy.linalg.solve`` at random states.
+* The model's one implementation (:func:`derivatives`, :func:`eom`,
+  the body rows of :func:`derivatives_into`) must agree with the independent numpy transcription
+  in ``tests/reference_dynamics.py`` (+ ``numpy.linalg.solve``) at random states.
 * The separate body balances must close with the recovered tensions.
 """
 
@@ -22,13 +23,14 @@ import pytest
 from ppg_sitl.model import packing as k
 from ppg_sitl.model.dynamics import (
     _solve_aug,
-    body_rows,
-    body_terms,
     derivatives,
+    derivatives_into,
     eom,
     tensions,
 )
+from ppg_sitl.model.frames import T_pc_t
 from ppg_sitl.model.integrate import Stepper, rk4_advance, rk4_batch, rk4_run, rk4_step
+from tests import reference_dynamics as refdyn
 
 REF = Path(__file__).parent / "data" / "dynamics_reference.npz"
 RTOL = 1e-12
@@ -79,12 +81,13 @@ def test_derivatives_match_stored_reference(ref):
         _close(derivatives(*_args(ref, i)), ref["xdot"][i])
 
 
-def test_reference_path_matches_stored_reference(ref):
+def test_eom_and_reference_match_stored_reference(ref):
     for i in range(len(ref["X"])):
-        E, F = eom(*_args(ref, i))
-        _close(E, ref["E"][i])
-        _close(F, ref["F"][i])
-        bt = np.concatenate([np.ravel(a) for a in body_terms(*_args(ref, i))])
+        for fn in (eom, refdyn.eom):
+            E, F = fn(*_args(ref, i))
+            _close(E, ref["E"][i])
+            _close(F, ref["F"][i])
+        bt = np.concatenate([np.ravel(a) for a in refdyn.body_terms(*_args(ref, i))])
         _close(bt, ref["body_terms"][i])
 
 
@@ -112,13 +115,13 @@ def test_integrators_match_stored_reference(ref):
     _close(out, ref["batch"], 1e-10)
 
 
-# --- fast path against the reference path ---------------------------------------
+# --- the model against the independent reference transcription ------------------
 
 
 def test_fast_path_agrees_with_eom_and_numpy_solve(ref):
     worst = 0.0
     for X, u, env, P, extra in random_cases(ref["P"], 300, seed=1):
-        E, F = eom(X, u, env, P, extra)
+        E, F = refdyn.eom(X, u, env, P, extra)
         x12 = np.linalg.solve(E, F)
         Xd = derivatives(X, u, env, P, extra)
         scale = np.abs(x12).max()
@@ -128,12 +131,13 @@ def test_fast_path_agrees_with_eom_and_numpy_solve(ref):
 
 def test_body_rows_agree_with_body_terms(ref):
     for X, u, env, P, extra in random_cases(ref["P"], 50, seed=2):
-        E_FpI, R_p, E_FcI, R_c, E_MpI, M_p1, E_McI, M_c1, T, M_pdmp, M_cdmp = body_terms(
+        E_FpI, R_p, E_FcI, R_c, E_MpI, M_p1, E_McI, M_c1, T, M_pdmp, M_cdmp = refdyn.body_terms(
             X, u, env, P, extra)
-        B = np.zeros((12, 9))
-        Tt = body_rows(X, u, env, P, extra, B)
+        B = np.empty((12, 9))
+        derivatives_into(X, u, env, P, extra, np.empty(16), B, np.empty((8, 9)))  # leaves B
         R = B[:, 8]
-        _close(np.array(Tt).reshape(3, 3), T, 1e-15)
+        # the reference builds T_pc as Rz(psi_pc) @ Ry(theta_pc) itself
+        _close(np.array(T_pc_t(X[8], X[9])).reshape(3, 3), T, 1e-15)
         E_ref = np.vstack([E_FpI, E_FcI, E_MpI, E_McI])
         assert np.all(E_ref[:, 8:] == 0.0)
         _close(B[:, 0:8], E_ref[:, 0:8], 1e-13)
@@ -153,7 +157,7 @@ def test_low_airspeed_branch(ref):
     X = np.zeros(16)
     X[0] = 0.1
     env = np.array([1.225, 0, 0, 0, 0, 0, 0.0])
-    E, F = eom(X, np.zeros(3), env, P, np.zeros(12))
+    E, F = refdyn.eom(X, np.zeros(3), env, P, np.zeros(12))
     _close(derivatives(X, np.zeros(3), env, P, np.zeros(12))[0:12], np.linalg.solve(E, F))
 
 
@@ -220,7 +224,7 @@ def test_fast_path_agrees_with_reference_for_current_default_vehicle():
 
     P = Model.load().P
     for X, u, env, P_, extra in random_cases(P, 100, seed=5):
-        E, F = eom(X, u, env, P_, extra)
+        E, F = refdyn.eom(X, u, env, P_, extra)
         x12 = np.linalg.solve(E, F)
         Xd = derivatives(X, u, env, P_, extra)
         assert np.abs(Xd[0:12] - x12).max() <= 1e-12 * np.abs(x12).max()

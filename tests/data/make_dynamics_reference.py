@@ -7,9 +7,10 @@ the current code, which defeats its purpose.  Run from the repository root.
 
 import numpy as np
 
-from ppg_sitl.model.dynamics import body_terms, derivatives, eom, tensions
+from ppg_sitl.model.dynamics import derivatives, eom, tensions
 from ppg_sitl.model.integrate import rk4_advance, rk4_batch, rk4_run, rk4_step
 from ppg_sitl.model.model import Model
+from tests.reference_dynamics import body_terms  # was ppg_sitl.model.dynamics.body_terms
 
 P = Model.load().P
 rng = np.random.default_rng(20240611)
