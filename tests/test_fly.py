@@ -247,3 +247,28 @@ def test_pytest_fixture_factory_stops_its_vehicles(ppg_vehicle_factory):  # noqa
     v = ppg_vehicle_factory(*FAKE, autopilot=False, speedup=5)
     assert v.alive() and v.wait("HEARTBEAT", 10) is not None
     assert v.set_mode("MANUAL").result == M.MAV_RESULT_ACCEPTED
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_vehicle_stops_when_the_caller_is_killed(tmp_path):
+    """SIGKILL leaves no finally or atexit to run: the vehicle's parent-death signal stops it."""
+    script = textwrap.dedent(f"""
+        from ppg_sitl.fly import fly
+        fly({str(MISSIONS / 'box.plan')!r}, autopilot=False, timeout_s=1e5, speedup=1.0,
+            report_dir={str(tmp_path)!r}, extra_args={FAKE!r})
+    """)
+    child = subprocess.Popen([sys.executable, "-c", script])
+    try:
+        deadline = time.monotonic() + 60
+        while not _vehicles_with(str(tmp_path)) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert _vehicles_with(str(tmp_path)), "the vehicle never started"
+        child.kill()
+        child.wait(10)
+    finally:
+        if child.poll() is None:
+            child.kill()
+    deadline = time.monotonic() + 15
+    while _vehicles_with(str(tmp_path)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _vehicles_with(str(tmp_path))

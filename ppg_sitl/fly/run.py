@@ -46,13 +46,18 @@ class FlyError(RuntimeError):
     """fly could not run the flight (vehicle did not start, upload refused...)."""
 
 
-def _pdeathsig():  # pragma: no cover - runs in the child between fork and exec
-    try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except Exception:  # noqa: BLE001
-        pass
+#: on Linux the vehicle is started through this: PR_SET_PDEATHSIG (SIGTERM when the thread that
+#: started it dies, e.g. the caller was SIGKILLed), then exec of the real command line (a wrapper,
+#: not subprocess's preexec_fn, which is unsafe in a threaded caller)
+#: (a parent that died before the prctl is caught by comparing the parent pid with the one given)
+_PDEATHSIG_EXEC = ("import ctypes, os, signal, sys\n"
+                   "try:\n"
+                   "    ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)\n"
+                   "except Exception:\n"
+                   "    pass\n"
+                   "if str(os.getppid()) != os.environ.pop('PPG_SITL_PARENT_PID', str(os.getppid())):\n"
+                   "    sys.exit(1)\n"
+                   "os.execv(sys.executable, [sys.executable] + sys.argv[1:])\n")
 
 
 class VehicleRun:
@@ -61,13 +66,14 @@ class VehicleRun:
     def __init__(self, args: list[str], log_path: Path, cwd: str | None = None):
         self.log = open(log_path, "w")  # noqa: SIM115 - closed in stop()
         self.cmd = [sys.executable, "-m", "ppg_sitl.cli", "run", *args]
-        kw = {}
+        launch = self.cmd
         if sys.platform.startswith("linux"):
-            kw["preexec_fn"] = _pdeathsig
+            launch = [sys.executable, "-c", _PDEATHSIG_EXEC, *self.cmd[1:]]
         env = dict(os.environ)
         env.setdefault("MAVLINK20", "1")
-        self.proc = subprocess.Popen(self.cmd, stdout=self.log, stderr=subprocess.STDOUT, cwd=cwd,
-                                     env=env, start_new_session=True, **kw)
+        env["PPG_SITL_PARENT_PID"] = str(os.getpid())
+        self.proc = subprocess.Popen(launch, stdout=self.log, stderr=subprocess.STDOUT, cwd=cwd,
+                                     env=env, start_new_session=True)
         self._stopped = False
         atexit.register(self.stop)
 
