@@ -9,7 +9,7 @@ import pytest
 from ppg_sitl.config.vehicle import Sensors
 from ppg_sitl.model.isa import isa
 from ppg_sitl.sim.geo import geodetic_to_ned
-from ppg_sitl.sim.sensors import SensorSuite, quat_to_dcm
+from ppg_sitl.sim.sensors import SensorSuite
 from ppg_sitl.sim.truth import Truth
 
 HOME = (46.5, 6.6, 400.0)
@@ -28,6 +28,16 @@ def quat_from_euler(roll, pitch, yaw):
             cr * cp * sy - sr * sp * cy,
         ]
     )
+
+
+def quat_to_dcm(q) -> np.ndarray:
+    """Rotation matrix (body -> NED) of a unit quaternion [w, x, y, z]."""
+    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
 
 
 def make_truth(t=0.0, pos=(0, 0, 0), vel=(0, 0, 0), euler=(0, 0, 0), v_air=(0, 0, 0), omega=(0, 0, 0)):

@@ -231,13 +231,6 @@ def T_pc(theta_pc: float, psi_pc: float) -> np.ndarray:
 
 
 @njit(cache=True)
-def dT_pc(theta_pc: float, psi_pc: float) -> tuple[np.ndarray, np.ndarray]:
-    """Partial derivatives of T_pc with respect to theta_pc and psi_pc."""
-    Tt, Tp = dT_pc_t(theta_pc, psi_pc)
-    return _to_array3x3(Tt), _to_array3x3(Tp)
-
-
-@njit(cache=True)
 def C_bn(phi: float, theta: float, psi: float) -> np.ndarray:
     """Direction cosine matrix NED -> body for 3-2-1 Euler angles (the paper's T_Ic, T_Ip)."""
     return _to_array3x3(C_bn_t(phi, theta, psi))
@@ -255,23 +248,6 @@ def euler_from_C_bn(C: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def euler_rates(phi: float, theta: float, p: float, q: float, r: float) -> np.ndarray:
-    """Euler-angle rates [phi_dot, theta_dot, psi_dot] from body rates (the kinematics rows of eq. 35)."""
-    er = euler_rates_t(phi, theta, p, q, r)
-    out = np.empty(3)
-    out[0] = er[0]
-    out[1] = er[1]
-    out[2] = er[2]
-    return out
-
-
-@njit(cache=True)
-def skew(v: np.ndarray) -> np.ndarray:
-    """The cross-product matrix v^x, so that skew(v) @ w == cross(v, w)."""
-    return _to_array3x3(skew_t(v))
-
-
-@njit(cache=True)
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     c = v_cross(a, b)
     out = np.empty(3)
@@ -279,26 +255,3 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     out[1] = c[1]
     out[2] = c[2]
     return out
-
-
-def quat_from_C_nb(C_nb: np.ndarray) -> np.ndarray:
-    """Unit quaternion [w, x, y, z] of the rotation body -> NED (C_nb = C_bn^T), w >= 0."""
-    m = np.asarray(C_nb, dtype=float)
-    return np.array(quat_from_C_bn_t(tuple(m.T.ravel())))
-
-
-def C_nb_from_quat(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix body -> NED of a unit quaternion [w, x, y, z]."""
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def wrap_pi(a: float) -> float:
-    """Angle wrapped to (-pi, pi]."""
-    return math.atan2(math.sin(a), math.cos(a))

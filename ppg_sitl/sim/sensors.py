@@ -42,20 +42,6 @@ _new = object.__new__
 _set = object.__setattr__
 
 
-def quat_to_dcm(q) -> np.ndarray:
-    """Rotation matrix of a unit quaternion [w, x, y, z] (body -> NED: v_ned = R v_body)."""
-    w, x, y, z = (float(c) for c in q)
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    w, x, y, z = w / n, x / n, y / n, z / n
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def earth_field_ned(strength_gauss: float, declination_deg: float, inclination_deg: float) -> np.ndarray:
     """Earth magnetic field in NED, gauss (inclination positive pointing down)."""
     d, i = math.radians(declination_deg), math.radians(inclination_deg)
@@ -99,9 +85,9 @@ def _imu_kernel_py(sf, om, q, ab, gb, v_air, z, i, out, k, sa, sg, sm, sb, sd, s
     (abs_pressure_hPa, diff_pressure_hPa, pressure_alt_m, temperature_C).
     Compiled for float64 arrays only (other inputs: TypeError, see
     SensorSuite.imu), so an unusual input never triggers a compilation.
-    The expressions are those of the numpy formulation (quat_to_dcm(q).T @
-    b_ned, ...), evaluated in the same order, so the results are the same
-    to the bit (numba without fastmath neither reassociates nor fuses).
+    The expressions are those of the numpy formulation (R(q).T @ b_ned with
+    R(q) the body -> NED matrix of the unit quaternion q, ...), evaluated in
+    the same order, so the results are the same to the bit (numba without fastmath neither reassociates nor fuses).
     """
     for j in range(3):
         out[k, j] = sf[j] + ab[j] + (0.0 + sa * z[i + j])
@@ -109,7 +95,7 @@ def _imu_kernel_py(sf, om, q, ab, gb, v_air, z, i, out, k, sa, sg, sm, sb, sd, s
     w, x, y, zz = float(q[0]), float(q[1]), float(q[2]), float(q[3])
     n = math.sqrt(w * w + x * x + y * y + zz * zz)
     w, x, y, zz = w / n, x / n, y / n, zz / n
-    # R^T b with R = quat_to_dcm(q): column j of R dotted with b, summed in row order
+    # R^T b with R = R(q) (body -> NED): column j of R dotted with b, summed in row order
     out[k + 2, 0] = ((1 - 2 * (y * y + zz * zz)) * b0 + 2 * (x * y + w * zz) * b1 + 2 * (x * zz - w * y) * b2
                      + (0.0 + sm * z[i + 6]))
     out[k + 2, 1] = (2 * (x * y - w * zz) * b0 + (1 - 2 * (x * x + zz * zz)) * b1 + 2 * (y * zz + w * x) * b2

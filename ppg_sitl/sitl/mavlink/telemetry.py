@@ -145,8 +145,3 @@ def statustext_msgs(text: str, severity: int, text_id: int) -> list:
     return [M.MAVLink_statustext_message(severity, c, text_id, i) for i, c in enumerate(chunks)]
 
 
-def finite(*vals) -> bool:
-    for v in vals:
-        if not math.isfinite(v):
-            return False
-    return True
