@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from ppg_sitl.analysis.trim import trim_glide
+from ppg_sitl.config.defaults import DEFAULT_HOME
 from ppg_sitl.config.vehicle import load_vehicle
 from ppg_sitl.model.dynamics import IN, IPHI, IPSI, IPSPC, ITHE, ITHPC
 from ppg_sitl.model.frames import C_bn, euler_from_C_bn
@@ -166,7 +167,7 @@ def _quat(C_nb):
 class RefSimulation:
     """The simulation step and truth as plain Python around the compiled model functions."""
 
-    def __init__(self, vehicle, home=(35.2870, 139.6640, 50.0, 0.0), start_agl_m=150.0, seed=0, wind=None):
+    def __init__(self, vehicle, home=DEFAULT_HOME, start_agl_m=150.0, seed=0, wind=None):
         self.model = Model(vehicle)
         self.dt = 1.0 / vehicle.simulation.physics_rate_hz
         self.home = tuple(float(v) for v in home)

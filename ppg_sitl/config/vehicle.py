@@ -183,7 +183,9 @@ class Sensors:
 
 
 @dataclass(frozen=True, kw_only=True)
-class Simulation:
+class SimulationSettings:
+    """The ``simulation`` section of a vehicle file (not :class:`ppg_sitl.sim.simulation.Simulation`)."""
+
     physics_rate_hz: float = param(400.0, min=50, max=10000, unit="Hz", doc="fixed RK4 step rate")
 
 
@@ -227,7 +229,7 @@ class Vehicle:
     motor: Motor = param(Motor())
     battery: Battery = param(Battery())
     sensors: Sensors = param(Sensors())
-    simulation: Simulation = param(Simulation())
+    simulation: SimulationSettings = param(SimulationSettings())
     extensions: Extensions = param(Extensions())
 
     def replace(self, **sections) -> Vehicle:

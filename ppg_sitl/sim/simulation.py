@@ -31,6 +31,7 @@ from operator import itemgetter
 import numpy as np
 
 from ppg_sitl.analysis.trim import trim_glide
+from ppg_sitl.config.defaults import DEFAULT_HOME
 from ppg_sitl.config.vehicle import Vehicle
 from ppg_sitl.model.dynamics import IN, IPSI
 from ppg_sitl.model.model import Model
@@ -69,8 +70,6 @@ from ppg_sitl.sim.kernel import (
 )
 from ppg_sitl.sim.sensors import SensorSuite
 from ppg_sitl.sim.truth import Truth
-
-DEFAULT_HOME = (35.2870, 139.6640, 50.0, 0.0)  # lat, lon, ground altitude MSL, heading (deg)
 
 
 class Simulation:

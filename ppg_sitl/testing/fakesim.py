@@ -14,6 +14,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from ppg_sitl.config.defaults import DEFAULT_HOME
 from ppg_sitl.model.isa import G0_M_S2
 from ppg_sitl.sim.truth import Truth
 
@@ -81,7 +82,7 @@ class _Sensors:
 
 
 class FakeSimulation:
-    def __init__(self, vehicle, home=(47.3977, 8.5456, 600.0, 0.0), seed=0, wind=None,
+    def __init__(self, vehicle, home=DEFAULT_HOME, seed=0, wind=None,
                  ground_depth_m: float = 100.0):
         from ppg_sitl.sim.atmosphere import WindField
 

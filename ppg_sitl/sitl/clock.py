@@ -1,0 +1,126 @@
+"""The process clock: the run loop, its wall-clock deadlines and the speed-up.
+
+The loop advances the vehicle in physics steps of ``dt``.  In real time
+(``speedup`` finite) step k has the absolute wall-clock deadline
+``t0 + k dt / speedup``: the loop sleeps to it (the last 50 us spinning), a
+step more than LATE_S late counts as a deadline miss, and the loop catches
+up without drift; a slip of more than a second re-anchors t0 and says so.
+With ``speedup = inf`` it runs lock-step as fast as it can (receiving every
+4th step), and every timestamp the vehicle sends is simulated time.  SIGINT
+and SIGTERM end the loop after the step in progress; ``duration_s`` ends it
+at that simulated time.
+"""
+
+from __future__ import annotations
+
+import gc
+import logging
+import math
+import signal
+import time
+
+from ppg_sitl.sitl.mavlink.dialect import mavlink as M
+
+log = logging.getLogger("ppg_sitl.sitl.process")
+
+LATE_S = 0.002  #: a step later than this past its deadline is a deadline miss
+REPORT_EVERY_S = 10.0  #: deadline misses are reported at most this often (simulated s)
+
+
+class RunLoop:
+    """Runs one :class:`~ppg_sitl.sitl.process.VehicleProcess` (``step()``, ``poll_inputs()``,
+    ``counts``, ``event``, ``logs``) on the wall clock."""
+
+    def __init__(self, process, speedup: float, duration_s: float | None):
+        self.p = process
+        self.speedup = speedup
+        self.duration_s = duration_s
+        self._last_miss_report = 0.0
+        self._misses_reported = 0
+
+    def run(self) -> int:
+        """Run until stopped (signal, duration); returns an exit code."""
+        p = self.p
+        stop = {"flag": False}
+
+        def _sig(signum, frame):
+            stop["flag"] = True
+
+        old = {}
+        for s in (signal.SIGINT, signal.SIGTERM):
+            try:
+                old[s] = signal.signal(s, _sig)
+            except ValueError:  # not the main thread
+                pass
+        speed = self.speedup
+        realtime = math.isfinite(speed)
+        dt = p.dt
+        period = dt / speed if realtime else 0.0
+        io_every = 1 if realtime else 4
+        end_k = int(round(self.duration_s / dt)) if self.duration_s is not None else None
+        perf = time.perf_counter
+        mono = time.monotonic
+        sleep = time.sleep
+        counts = p.counts
+        logs = p.logs
+        # t = 0: the first samples and telemetry (this also compiles what the first calls compile),
+        # then start the wall clock
+        p.event(f"ppg-sitl {p.vehicle.name[:12]} id {p.sysid} x{'max' if not realtime else f'{speed:g}'}"
+                f" {1 / dt:.0f} Hz")
+        p.start()
+        gc.collect()
+        gc.freeze()  # nothing allocated so far is ever collected: shorter GC pauses
+        wall0 = perf()
+        try:
+            while not stop["flag"]:
+                if end_k is not None and p.k >= end_k:
+                    break
+                if realtime:
+                    deadline = wall0 + p.k * period
+                    now = perf()
+                    if deadline - now > 0.0001:
+                        sleep(deadline - now - 0.00005)
+                        now = perf()
+                        while now < deadline:
+                            now = perf()
+                    late = now - deadline
+                    if late > LATE_S:
+                        counts["deadline_misses"] += 1
+                        counts["late_max_ms"] = max(counts["late_max_ms"], late * 1000)
+                        if late > 1.0:
+                            counts["slips"] += 1
+                            wall0 = now - p.k * period
+                            p.event(f"Real-time clock slipped {late:.1f} s: re-anchored", M.MAV_SEVERITY_WARNING)
+                if p.k % io_every == 0:
+                    p.poll_inputs()
+                p.step()
+                if logs.tlog is not None and (realtime or p.k % 400 == 0):
+                    logs.flush(mono())  # twice a wall second, whatever the speed
+                if realtime and p.k % 400 == 0:
+                    self._report_misses()
+        finally:
+            counts["steps"] = p.k
+            counts["wall_s"] = perf() - wall0
+            for s, h in old.items():
+                signal.signal(s, h)
+            p.close()
+        return 0
+
+    def _report_misses(self) -> None:
+        """Every 10 s: late steps go to the log; more than 1 % late also to the GCS."""
+        p = self.p
+        if p.t - self._last_miss_report < REPORT_EVERY_S:
+            return
+        n = p.counts["deadline_misses"]
+        new = n - self._misses_reported
+        window = max(1, int(round((p.t - self._last_miss_report) / p.dt)))
+        self._misses_reported = n
+        self._last_miss_report = p.t
+        if new == 0:
+            return
+        text = (f"Real-time: {new} of {window} steps >2 ms late "
+                f"(worst so far {p.counts['late_max_ms']:.1f} ms)")
+        if new > 0.01 * window:
+            p.event(text + ": the machine cannot keep up", M.MAV_SEVERITY_WARNING)
+        else:
+            log.info("t=%.1f %s", p.t, text)
