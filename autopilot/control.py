@@ -1,13 +1,29 @@
 """The three I-PD loops of paper section 4.3, with anti-reset windup.
 
-- altitude by thrust (throttle 0..1),
-- forward speed u_c (canopy body-axis velocity) by symmetric brake,
-- heading by differential brake (left minus right positive turns left... see _mix).
+- altitude by thrust: F = F* + Ki_h int(h_r - h) - Kp_h (h - h_p) - Kd_h dh/dt
+- forward speed u_c (the canopy's body-axis velocity, air-relative) by the brake sum:
+  delta_e = de* + Ki_u int(u_r - u_c) - Kp_u (u_c - u_p) - Kd_u du_c/dt
+- heading (payload yaw) by the brake difference delta_r = dR - dL (> 0 turns right):
+  delta_r = rff * r_r + Ki_p int(psi_r - psi) - Kp_p (psi - psi_p) - Kd_p (r - r_r)
+  where psi and r are low-passed (AP_HDG_RTAU; the rate twice) so that the payload's relative
+  yaw oscillation under the canopy (~5 rad/s, lightly damped) is not fed back.
 
-I-PD: the integral acts on the error, the proportional and derivative parts on the measured
-output only, so a set-point step does not kick the actuator.  Anti-windup: the integrator is
-frozen (conditional integration) whenever the actuator saturates in the direction the
-integration would push further.
+I-PD: the set point enters through the integrator; the proportional and derivative parts act
+on the measured output, so a set-point step does not kick the actuators.  The proportional
+part's zero h_p (u_p, psi_p) starts at the output's value when the loop engages and then
+follows the set point through a first-order lag of AP_REF_TAU seconds, so in a long flight
+(many set points, headings that wrap) it does not pile up offsets for the integrator to carry;
+with AP_REF_TAU = 0 the zero is the set point itself (a PI-D), with a very large AP_REF_TAU
+it stays where the loop engaged (the textbook I-PD the gains were designed for).
+
+Anti-windup: conditional integration, i.e. the integrator stops whenever its actuator is
+saturated in the direction the error would push it further (thrust 0..AP_THR_MAX and the
+throttle 0..1, each brake 0..full travel); the heading error reaching the integrator is
+clipped to +-AP_HDG_EMAX.
+
+Outputs: thrust demand (N) -> throttle by inverting the motor's thrust curve at the estimated
+airspeed and the ISA density of the estimated altitude; deflections -> commands by the full
+travel AP_BRK_MAXDEF (dL = (de - dr)/2, dR = (de + dr)/2).
 """
 
 from __future__ import annotations
@@ -19,6 +35,19 @@ from autopilot.gains import Gains
 from autopilot.nav import NavState
 from ppg_sitl.sitl.mavlink.inputs import ActuatorCommand
 
+_RHO0 = 1.225
+
+
+def _isa_density(alt_m: float) -> float:
+    """ISA troposphere density, kg/m^3 (the controller's own copy: no model import at run time)."""
+    h = min(max(alt_m, -1000.0), 11000.0)
+    t = 288.15 - 0.0065 * h
+    return _RHO0 * (t / 288.15) ** 4.2558797
+
+
+def wrap_pi(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
 
 @dataclass
 class Setpoint:
@@ -26,32 +55,127 @@ class Setpoint:
     forward_speed_m_s: float
     heading_rad: float
     throttle_enabled: bool = True
-    heading_rate_rad_s: float = 0.0  #: feed-forward yaw rate (loiter turns)
+    heading_rate_rad_s: float = 0.0  #: feed-forward yaw rate (loiter turns), rad/s, > 0 right
     course_mode: bool = False  #: heading_rad is a course over ground (track) rather than a heading
 
 
-def wrap_pi(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 class Controller:
-    def __init__(self, gains: Gains | None = None):
+    """``update(dt_s, nav, sp) -> ActuatorCommand`` (source "autopilot"); ``reset()``."""
+
+    def __init__(self, gains: Gains | None = None, *, ref_tau_s: float | None = None,
+                 heading_rate_ff: float | None = None):
         self.gains = gains if gains is not None else Gains.default()
+        g = self.gains
+        self.ref_tau_s = float(g.ref_tau_s if ref_tau_s is None else ref_tau_s)  #: AP_REF_TAU
+        #: AP_HDG_RFF: delta_r per rad/s of commanded turn rate
+        self.heading_rate_ff = float(g.hdg_rate_ff if heading_rate_ff is None else heading_rate_ff)
         self.reset()
 
     def reset(self) -> None:
+        """Forget the integrators; the next update engages the loops at the present outputs."""
         self.i_alt = 0.0
         self.i_spd = 0.0
         self.i_hdg = 0.0
+        self._engaged = False
+        self.p_alt = self.p_spd = self.p_hdg = 0.0
+        self._u_prev = None
+        self.psi_f = 0.0
+        self.r_f1 = self.r_f = 0.0
+        self.thrust_N = 0.0
+        self.delta_e = 0.0
+        self.delta_r = 0.0
+        self.alt_error_m = 0.0
+        self.speed_error_m_s = 0.0
+        self.heading_error_rad = 0.0
         self.last = ActuatorCommand(source="autopilot")
+
+    def _heading(self, nav: NavState, sp: Setpoint) -> tuple[float, float]:
+        """(measured heading or course, its rate)."""
+        if sp.course_mode and nav.ground_speed_m_s > 1.0:
+            return nav.course_rad, float(nav.omega_p[2])
+        return nav.yaw, float(nav.omega_p[2])
 
     def update(self, dt_s: float, nav: NavState, sp: Setpoint) -> ActuatorCommand:
         g = self.gains
-        # skeleton: plain I-PD, refined in the next commit
-        e_h = sp.alt_msl_m - nav.alt_msl_m
-        self.i_alt += g.alt_ki * e_h * dt_s
-        thr = g.thr_trim + self.i_alt - g.alt_kp * (nav.alt_msl_m - sp.alt_msl_m) * 0.0 - g.alt_kd * nav.alt_rate_m_s * -1
-        thr = min(1.0, max(0.0, thr)) if sp.throttle_enabled else 0.0
-        cmd = ActuatorCommand(0.0, 0.0, thr, "autopilot")
+        dt = max(float(dt_s), 0.0)
+        h = nav.alt_msl_m
+        u = nav.forward_speed_m_s
+        psi, r = self._heading(nav, sp)
+        if not self._engaged:
+            self.p_alt, self.p_spd, self.p_hdg = h, u, psi
+            self._u_prev = u
+            self.psi_f, self.r_f1, self.r_f = psi, r, r
+            self._engaged = True
+        # heading and yaw rate low-passed (the yaw rate twice): the payload's relative yaw under the
+        # canopy (~5 rad/s, lightly damped) is not fed back
+        tf = g.hdg_rate_tau_s
+        c = 1.0 if tf <= 0.0 else min(1.0, dt / tf)
+        self.r_f1 += c * (r - self.r_f1)
+        self.r_f += c * (self.r_f1 - self.r_f)
+        self.psi_f = wrap_pi(self.psi_f + c * wrap_pi(psi - self.psi_f))
+        # the P parts' zeros follow the set points (see the module docstring)
+        tau = self.ref_tau_s
+        f = 1.0 if tau <= 0.0 else min(1.0, dt / tau)
+        self.p_alt += f * (sp.alt_msl_m - self.p_alt)
+        self.p_spd += f * (sp.forward_speed_m_s - self.p_spd)
+        self.p_hdg = wrap_pi(self.p_hdg + f * wrap_pi(sp.heading_rad - self.p_hdg))
+        du = (u - self._u_prev) / dt if dt > 0.0 else 0.0
+        self._u_prev = u
+
+        # --- altitude by thrust
+        e_h = sp.alt_msl_m - h
+        self.alt_error_m = e_h
+        rho = _isa_density(h)
+        V = max(nav.airspeed_m_s, 0.0)
+        t_max = min(g.thrust_max_N, self._thrust(1.0, V, rho))
+        F = g.thrust_ff_N + self.i_alt - g.alt_kp * (h - self.p_alt) - g.alt_kd * nav.alt_rate_m_s
+        if sp.throttle_enabled:
+            push = g.alt_ki * e_h
+            if not ((F >= t_max and push > 0.0) or (F <= 0.0 and push < 0.0)):
+                self.i_alt += push * dt
+        F = min(max(F, 0.0), t_max)
+        self.thrust_N = F if sp.throttle_enabled else 0.0
+        throttle = self._throttle(F, V, rho) if sp.throttle_enabled else 0.0
+
+        # --- speed by the brake sum, heading by the brake difference
+        e_u = sp.forward_speed_m_s - u
+        self.speed_error_m_s = e_u
+        de = g.brake_ff + self.i_spd - g.spd_kp * (u - self.p_spd) - g.spd_kd * du
+        self.heading_error_rad = wrap_pi(sp.heading_rad - psi)
+        e_p = wrap_pi(sp.heading_rad - self.psi_f)
+        e_pc = min(max(e_p, -g.hdg_err_max), g.hdg_err_max)
+        r_ff = sp.heading_rate_rad_s
+        dr = (self.heading_rate_ff * r_ff + self.i_hdg - g.hdg_kp * wrap_pi(self.psi_f - self.p_hdg)
+              - g.hdg_kd * (self.r_f - r_ff))
+        full = g.max_deflection
+        dl_c = min(max(0.5 * (de - dr), 0.0), full)
+        dr_c = min(max(0.5 * (de + dr), 0.0), full)
+        de_eff, dr_eff = dl_c + dr_c, dr_c - dl_c
+        push_u = g.spd_ki * e_u
+        if not ((de_eff < de - 1e-9 and push_u > 0.0) or (de_eff > de + 1e-9 and push_u < 0.0)):
+            self.i_spd += push_u * dt
+        push_p = g.hdg_ki * e_pc
+        if not ((dr_eff < dr - 1e-9 and push_p > 0.0) or (dr_eff > dr + 1e-9 and push_p < 0.0)):
+            self.i_hdg += push_p * dt
+        self.delta_e, self.delta_r = de_eff, dr_eff
+        cmd = ActuatorCommand(dl_c / full, dr_c / full, throttle, "autopilot")
         self.last = cmd
         return cmd
+
+    # ---------------------------------------------------------------- motor map
+    def _thrust(self, s: float, V: float, rho: float) -> float:
+        g = self.gains
+        if s <= 0.0:
+            return 0.0
+        return g.static_thrust_N * s * s * max(0.0, 1.0 - V / (s * g.zero_thrust_airspeed_m_s)) * rho / _RHO0
+
+    def _throttle(self, F: float, V: float, rho: float) -> float:
+        """Throttle (rotor speed fraction) giving thrust F at airspeed V: the root of
+        Ts rho/rho0 (s^2 - s V/V0) = F."""
+        g = self.gains
+        if F <= 0.0:
+            return 0.0
+        a = V / g.zero_thrust_airspeed_m_s
+        c = F / (g.static_thrust_N * rho / _RHO0)
+        s = 0.5 * (a + math.sqrt(a * a + 4.0 * c))
+        return min(max(s, 0.0), 1.0)

@@ -1,55 +1,304 @@
 """Gain design for the three I-PD loops from the payload-state linear model (paper eq. 54).
 
-``design_gains(vehicle)`` linearises the model at level-flight trim and designs the loops by
-LQR with integral action (integral-type optimal servo); ``Gains`` holds the result and maps to
-the AP_* parameters of :mod:`autopilot.params`.
+The loops (paper section 4.3; :mod:`autopilot.control`) are
+
+    F      = F*  + Ki_h int(h_r - h) - Kp_h (h - h0) - Kd_h dh/dt        (thrust, N)
+    delta_e = de* + Ki_u int(u_r - u_c) - Kp_u (u_c - u0) - Kd_u du_c/dt (brake sum, deflection)
+    delta_r =       Ki_p int(psi_r - psi) - Kp_p (psi - psi0) - Kd_p r    (brake difference)
+
+with the paper's inputs [F_pthX, delta_e = dL + dR, delta_r = dR - dL].  ``design_gains``
+linearises the model at level-flight trim (``trim_forward_speed``, default u_c = 8 m/s), takes
+the payload-state model A_p = T A_c T^-1, B_p = T B_c (eq. 54), adds the altitude (from the
+payload's vertical velocity), the motor's spool lag and the integrators, and picks the gains
+of each I-PD structure that minimise a quadratic cost of the response to a unit step of the
+reference (integral-type optimal servo restricted to I-PD output feedback: J = trace(P X0),
+A_cl^T P + P A_cl + Q + K^T R K = 0, minimised with Nelder-Mead; altitude and speed are
+designed together, they share the longitudinal dynamics).  The weights are the ``Weights``
+below: the inverse squares of the acceptable output error and input excursion (Bryson).
+
+``Gains`` also carries what the controller needs to turn thrust and deflections into
+commands (motor curve, brake travel) and the feed-forward trim; everything maps to the AP_*
+parameters (:mod:`autopilot.params`).  Offline only: imports the model and scipy.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
 
 from autopilot.params import control_defaults
+
+_PARAM = {
+    "alt_ki": "AP_ALT_KI", "alt_kp": "AP_ALT_KP", "alt_kd": "AP_ALT_KD", "thrust_ff_N": "AP_THR_FF",
+    "spd_ki": "AP_SPD_KI", "spd_kp": "AP_SPD_KP", "spd_kd": "AP_SPD_KD", "brake_ff": "AP_BRK_FF",
+    "hdg_ki": "AP_HDG_KI", "hdg_kp": "AP_HDG_KP", "hdg_kd": "AP_HDG_KD",
+    "hdg_err_max": "AP_HDG_EMAX", "static_thrust_N": "AP_THR_STATIC", "zero_thrust_airspeed_m_s": "AP_THR_V0",
+    "max_deflection": "AP_BRK_MAXDEF", "thrust_max_N": "AP_THR_MAX", "hdg_rate_tau_s": "AP_HDG_RTAU",
+    "hdg_rate_ff": "AP_HDG_RFF", "ref_tau_s": "AP_REF_TAU",
+}
 
 
 @dataclass
 class Gains:
-    alt_ki: float
-    alt_kp: float
-    alt_kd: float
-    thr_trim: float
-    spd_ki: float
-    spd_kp: float
-    spd_kd: float
-    brk_trim: float
-    hdg_ki: float
-    hdg_kp: float
-    hdg_kd: float
-    hdg_rate_max: float = 0.3
-    hdg_err_max: float = 0.6
-
-    _PARAM = {
-        "alt_ki": "AP_ALT_KI", "alt_kp": "AP_ALT_KP", "alt_kd": "AP_ALT_KD", "thr_trim": "AP_THR_TRIM",
-        "spd_ki": "AP_SPD_KI", "spd_kp": "AP_SPD_KP", "spd_kd": "AP_SPD_KD", "brk_trim": "AP_BRK_TRIM",
-        "hdg_ki": "AP_HDG_KI", "hdg_kp": "AP_HDG_KP", "hdg_kd": "AP_HDG_KD",
-        "hdg_rate_max": "AP_HDG_RMAX", "hdg_err_max": "AP_HDG_EMAX",
-    }
+    alt_ki: float  #: N / (m s)
+    alt_kp: float  #: N / m
+    alt_kd: float  #: N s / m
+    thrust_ff_N: float  #: level-flight trim thrust
+    spd_ki: float  #: deflection / (m/s s) (negative: more brake slows)
+    spd_kp: float  #: deflection / (m/s)
+    spd_kd: float  #: deflection s / (m/s)
+    brake_ff: float  #: trim delta_e (sum of the two deflections)
+    hdg_ki: float  #: deflection / (rad s)
+    hdg_kp: float  #: deflection / rad
+    hdg_kd: float  #: deflection s / rad
+    hdg_err_max: float = 0.6  #: heading error clip at the integrator, rad
+    static_thrust_N: float = 400.0
+    zero_thrust_airspeed_m_s: float = 25.0
+    max_deflection: float = 0.25
+    thrust_max_N: float = 400.0
+    hdg_rate_tau_s: float = 0.4  #: low-pass of heading and yaw rate in the heading loop
+    hdg_rate_ff: float = 0.5  #: delta_r per rad/s of commanded turn rate (steady-turn trims)
+    ref_tau_s: float = 10.0  #: lag of the P parts' zeros behind the set points
+    info: dict = field(default_factory=dict, compare=False)  #: design record (trim, poles, costs)
 
     def to_params(self) -> dict[str, float]:
         d = asdict(self)
-        return {self._PARAM[k]: float(v) for k, v in d.items()}
+        return {p: float(d[k]) for k, p in _PARAM.items()}
 
     @classmethod
-    def from_params(cls, values: dict[str, float]) -> Gains:
+    def from_params(cls, values: dict[str, float] | None = None) -> Gains:
         base = control_defaults()
-        base.update({k: float(v) for k, v in values.items() if k in base})
-        return cls(**{k: base[p] for k, p in cls._PARAM.items()})
+        if values:
+            base.update({k: float(v) for k, v in values.items() if k in base})
+        return cls(**{k: base[p] for k, p in _PARAM.items()})
 
     @classmethod
     def default(cls) -> Gains:
         return cls.from_params({})
 
 
-def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: float | None = None) -> Gains:
-    """Design the gains for ``vehicle`` (a Vehicle, a name, or None for the default)."""
-    return Gains.default()  # skeleton: the LQR design follows
+@dataclass
+class Weights:
+    """Bryson weights: acceptable excursions of outputs and inputs for a unit reference step."""
+    alt_m: float = 0.5
+    speed_m_s: float = 0.5
+    thrust_N: float = 60.0
+    delta_e: float = 0.02
+    heading_rad: float = 0.05
+    delta_r: float = 0.08
+    motor_tau_s: float = 0.3
+    brake_tau_s: float = 0.3  #: brake servo (slew-rate limited) and sampling as a first-order lag
+    rate_filter_s: float = 0.4  #: low-pass of the yaw rate in the heading loop's D part (AP_HDG_RTAU)
+
+
+MARGIN = 0.04  #: prescribed degree of stability, 1/s (the relative-yaw mode is lightly damped)
+
+
+def _lq_cost(A_cl, Q, X0) -> float:
+    """LQ cost of the closed loop with a prescribed degree of stability: the cost of
+    A_cl + MARGIN I, finite only when every pole lies left of -MARGIN; beyond, a large value
+    growing with the distance (so the search can walk back to the stable region)."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    worst = float(np.max(np.linalg.eigvals(A_cl).real)) + MARGIN
+    if worst > -1e-6:
+        return 1e9 * (1.0 + 100.0 * worst)
+    As = A_cl + MARGIN * np.eye(A_cl.shape[0])
+    P = solve_continuous_lyapunov(As.T, -Q)
+    return float(np.trace(P @ X0))
+
+
+def _servo_design(A, B, C, Cd, q_y, R, x0_gains, signs):
+    """Optimal I-PD gains for plant (A, B), outputs y = C x (one per input), derivatives Cd x.
+
+    Gain vector g = per loop (ki, kp, kd) (>= 0, times ``signs``); u_i = ki z_i - kp y_i - kd yd_i,
+    z_i' = r_i - y_i.  The cost is that of the deviation from the steady state after unit steps
+    of each reference, summed.  Returns (gains (m x 3), cost, closed-loop eigenvalues)."""
+    from scipy.optimize import minimize
+
+    n, m = B.shape
+    # steady state for unit reference steps: A x + B u = 0, C x = r
+    M = np.block([[A, B], [C, np.zeros((m, m))]])
+    rhs = np.vstack([np.zeros((n, m)), np.eye(m)])
+    ss = np.linalg.lstsq(M, rhs, rcond=None)[0]
+    x_ss, u_ss = ss[:n], ss[n:]
+
+    def closed(g):
+        G = (np.abs(g).reshape(m, 3)) * np.asarray(signs)[:, None]
+        Ki, Kp, Kd = np.diag(G[:, 0]), np.diag(G[:, 1]), np.diag(G[:, 2])
+        Kx = Kp @ C + Kd @ Cd  # u = Ki z - Kx x
+        A_cl = np.block([[A - B @ Kx, B @ Ki], [-C, np.zeros((m, m))]])
+        Kfull = np.hstack([-Kx, Ki])
+        Q = np.zeros((n + m, n + m))
+        Q[:n, :n] = C.T @ np.diag(q_y) @ C
+        Q += Kfull.T @ R @ Kfull
+        # initial deviation from the steady state for each unit step
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z_ss = np.linalg.solve(Ki, u_ss + Kx @ x_ss) if np.all(np.diag(Ki) != 0) else None
+        if z_ss is None:
+            return A_cl, Q, None, G
+        E0 = -np.vstack([x_ss, z_ss])
+        return A_cl, Q, E0 @ E0.T, G
+
+    def cost(g):
+        A_cl, Q, X0, _ = closed(g)
+        if X0 is None:
+            return 1e12
+        c = _lq_cost(A_cl, Q, X0)
+        return c if math.isfinite(c) else 1e15
+
+    g0 = np.abs(np.asarray(x0_gains, float).ravel())
+    best = None
+    for scale in (1.0, 0.3, 3.0):
+        r = minimize(lambda lg: cost(np.exp(lg)), np.log(np.maximum(g0 * scale, 1e-9)), method="Nelder-Mead",
+                     options={"maxiter": 4000, "maxfev": 8000, "xatol": 1e-4, "fatol": 1e-8})
+        if best is None or r.fun < best.fun:
+            best = r
+    A_cl, _, _, G = closed(np.exp(best.x))
+    return G, float(best.fun), np.linalg.eigvals(A_cl)
+
+
+def linear_design_model(vehicle=None, forward_speed_m_s: float = 8.0, alt_msl_m: float = 0.0):
+    """Level-flight trim and the payload-state linear model (eq. 54) there."""
+    from ppg_sitl.analysis.linear import linearise, payload_model, state_transform
+    from ppg_sitl.analysis.trim import trim_forward_speed
+    from ppg_sitl.model.model import Model
+
+    model = vehicle if isinstance(vehicle, Model) else Model.load(vehicle or "default") \
+        if vehicle is None or isinstance(vehicle, str) else Model(vehicle)
+    tr = trim_forward_speed(model, forward_speed_m_s, alt_msl_m=alt_msl_m)
+    A, B = linearise(model, tr.X, tr.u, env=model.env(alt_msl_m))
+    T = state_transform(model, tr.X)
+    Ap, Bp = payload_model(A, B, T)
+    return model, tr, Ap, Bp, T
+
+
+def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: float = 0.0,
+                 weights: Weights | None = None) -> Gains:
+    """Design the three I-PD loops for ``vehicle`` (a Vehicle, Model, name or None: default)."""
+    from ppg_sitl.analysis.linear import LAT_PAYLOAD, LONG_PAYLOAD, PAYLOAD_STATES
+
+    w = weights or Weights()
+    model, tr, Ap, Bp, T = linear_design_model(vehicle, forward_speed_m_s, alt_msl_m)
+    veh = model.vehicle
+    Ti = np.linalg.inv(T)
+    li = [PAYLOAD_STATES.index(s) for s in LONG_PAYLOAD]
+    ti = [PAYLOAD_STATES.index(s) for s in LAT_PAYLOAD]
+    # --- longitudinal: x = [u_p w_p q_p theta_p q_pc theta_pc | h | F | delta_e],
+    #     inputs [F_cmd, delta_e_cmd] through the motor and brake lags
+    Al, Bl = Ap[np.ix_(li, li)], Bp[np.ix_(li, [0, 1])]
+    xp0 = T @ tr.X[0:13]
+    u0, w0, th0 = xp0[0], xp0[2], xp0[11]
+    c_hd = np.zeros(6)
+    c_hd[0], c_hd[1], c_hd[3] = math.sin(th0), -math.cos(th0), u0 * math.cos(th0) + w0 * math.sin(th0)
+    c_uc = Ti[0, li]  # u_c from the payload states
+    n = 9
+    A = np.zeros((n, n))
+    B = np.zeros((n, 2))
+    A[0:6, 0:6] = Al
+    A[0:6, 7] = Bl[:, 0]  # the thrust acts through the motor lag state
+    A[0:6, 8] = Bl[:, 1]  # the brakes through the servo lag state
+    A[6, 0:6] = c_hd
+    A[7, 7] = -1.0 / w.motor_tau_s
+    B[7, 0] = 1.0 / w.motor_tau_s
+    A[8, 8] = -1.0 / w.brake_tau_s
+    B[8, 1] = 1.0 / w.brake_tau_s
+    C = np.zeros((2, n))
+    C[0, 6] = 1.0
+    C[1, 0:6] = c_uc
+    Cd = np.zeros((2, n))
+    Cd[0, 0:6] = c_hd
+    Cd[1, :] = 0.0  # no derivative term on speed (its derivative feeds straight through from the brakes)
+    q_y = np.array([1.0 / w.alt_m ** 2, 1.0 / w.speed_m_s ** 2])
+    R = np.diag([1.0 / w.thrust_N ** 2, 1.0 / w.delta_e ** 2])
+    # DC gain signs: thrust climbs, brake slows
+    G_lon, J_lon, ev_lon = _servo_design(A, B, C, Cd, q_y, R, [[2.0, 20.0, 40.0], [0.02, 0.03, 0.0]],
+                                         [1.0, -1.0])
+    # --- lateral: x = [v_p p_p r_p phi_p r_pc psi_pc psi_p | delta_r | r_f1 | psi_f | r_f], input delta_r_cmd,
+    #     output psi_p and its rate, both low-passed (psi_f, r_f)
+    At0, Bt0 = Ap[np.ix_(ti, ti)], Bp[np.ix_(ti, [2])]
+    At = np.zeros((11, 11))
+    At[0:7, 0:7] = At0
+    At[0:7, 7] = Bt0[:, 0]
+    At[7, 7] = -1.0 / w.brake_tau_s
+    # heading and yaw rate reach the loop low-passed (the yaw rate twice, tau rate_filter_s
+    # each): the payload's relative yaw (~5 rad/s, lightly damped) must not be fed back
+    tf = w.rate_filter_s
+    At[8, 0:7] = At0[6, :] / tf  # r_f1
+    At[8, 8] = -1.0 / tf
+    At[10, 8] = 1.0 / tf  # r_f (second stage)
+    At[10, 10] = -1.0 / tf
+    At[9, 6] = 1.0 / tf  # psi_f
+    At[9, 9] = -1.0 / tf
+    Bt = np.zeros((11, 1))
+    Bt[7, 0] = 1.0 / w.brake_tau_s
+    Ct = np.zeros((1, 11))
+    Ct[0, 9] = 1.0
+    Cdt = np.zeros((1, 11))
+    Cdt[0, 10] = 1.0
+    G_lat, J_lat, ev_lat = _servo_design(At, Bt, Ct, Cdt, np.array([1.0 / w.heading_rad ** 2]),
+                                         np.array([[1.0 / w.delta_r ** 2]]), [[0.003, 0.03, 0.01]], [1.0])
+    # speed has no derivative term in the design
+    info = {
+        "trim": {k: float(v) for k, v in tr.summary().items()},
+        "forward_speed_m_s": float(forward_speed_m_s),
+        "poles_longitudinal": [complex(e) for e in ev_lon],
+        "poles_lateral": [complex(e) for e in ev_lat],
+        "cost_longitudinal": J_lon, "cost_lateral": J_lat,
+        "weights": asdict(w),
+    }
+    mot = veh.motor
+    return Gains(
+        alt_ki=float(G_lon[0, 0]), alt_kp=float(G_lon[0, 1]), alt_kd=float(G_lon[0, 2]),
+        thrust_ff_N=float(tr.thrust_N),
+        spd_ki=float(G_lon[1, 0]), spd_kp=float(G_lon[1, 1]), spd_kd=0.0,
+        brake_ff=float(tr.brake_left + tr.brake_right),
+        hdg_ki=float(G_lat[0, 0]), hdg_kp=float(G_lat[0, 1]), hdg_kd=float(G_lat[0, 2]),
+        static_thrust_N=float(mot.static_thrust_N), zero_thrust_airspeed_m_s=float(mot.zero_thrust_airspeed_m_s),
+        max_deflection=float(veh.brakes.max_deflection), thrust_max_N=float(mot.static_thrust_N),
+        hdg_rate_tau_s=float(w.rate_filter_s), hdg_rate_ff=_turn_rate_ff(model, tr, alt_msl_m),
+        info=info,
+    )
+
+
+def _turn_rate_ff(model, tr, alt_msl_m: float) -> float:
+    """delta_r per rad/s of steady turn rate, from a gentle steady-turn trim at the level-flight
+    thrust and brake."""
+    from ppg_sitl.analysis.trim import TrimError, trim_turn
+
+    dr = 0.02
+    try:
+        t = trim_turn(model, dr, brake=max(tr.brake_left, 0.5 * dr), thrust_N=tr.thrust_N, alt_msl_m=alt_msl_m)
+    except TrimError:
+        return 0.5
+    rate = math.radians(t.turn_rate_deg_s)
+    return float(dr / rate) if rate > 1e-6 else 0.5
+
+
+def fit_forward_speed(vehicle=None, alt_msl_m: float = 0.0) -> dict[str, float]:
+    """Fit u_c / V = cos(alpha_c) = K0 + K1 (V - U0) over the model's straight trims (level
+    flight at u_c 7..9 m/s and the braked glides); returns the EK_UC_* parameters."""
+    from ppg_sitl.analysis.trim import TrimError, trim_forward_speed, trim_glide
+    from ppg_sitl.model.model import Model
+
+    model = Model.load(vehicle or "default") if vehicle is None or isinstance(vehicle, str) else (
+        vehicle if isinstance(vehicle, Model) else Model(vehicle))
+    trims = []
+    for U in np.arange(7.0, 9.3, 0.25):
+        try:
+            trims.append(trim_forward_speed(model, float(U), alt_msl_m=alt_msl_m))
+        except TrimError:
+            pass
+    for b in (0.0, 0.05, 0.1, 0.15, 0.2):
+        try:
+            trims.append(trim_glide(model, brake=b, alt_msl_m=alt_msl_m))
+        except TrimError:
+            pass
+    V = np.array([t.airspeed_m_s for t in trims])
+    uc = np.array([t.X[0] for t in trims])
+    U0 = 8.4
+    k1, k0 = np.polyfit(V - U0, uc / V, 1)
+    return {"EK_UC_K0": float(k0), "EK_UC_K1": float(k1), "EK_UC_U0": U0,
+            "max_error_m_s": float(np.max(np.abs(V * (k0 + k1 * (V - U0)) - uc)))}

@@ -1,0 +1,365 @@
+"""Compiled hot path of the navigation EKF (see :mod:`autopilot.estimator` for the design).
+
+Everything here works on plain float64 arrays, written with numpy vector operations so the same
+code is fast compiled (numba) and still reasonable interpreted (``NUMBA_DISABLE_JIT=1``).
+
+Error state (14): dp (3, NED m), dv (3, NED m/s), dtheta (3, NED-frame attitude error, rad:
+R_true = (I + [dtheta]x) R), dbg (3, gyro bias rad/s), dwind (2, N and E m/s).
+Nominal state x (19): p (0:3), v (3:6), q (6:10, w x y z payload -> NED), bg (10:13),
+wind (13:15), low-passed yaw rate (15), spare (16:19).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+import ppg_sitl  # noqa: F401  (points numba's cache at the project's directory first)
+
+N_ERR = 14
+N_X = 19
+IP, IV, IQ, IBG, IW = 0, 3, 6, 10, 13
+IRF = 15  #: low-passed yaw rate (turn rate) for the side-slip reference
+EP, EV, ETH, EBG, EW = 0, 3, 6, 9, 12
+G = 9.80665
+
+_jit = numba.njit(cache=True, fastmath=False)
+
+
+@_jit
+def dcm(q):
+    """Rotation matrix (payload -> NED) of the unit quaternion q = [w, x, y, z]."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    R = np.empty((3, 3))
+    R[0, 0] = 1 - 2 * (y * y + z * z)
+    R[0, 1] = 2 * (x * y - w * z)
+    R[0, 2] = 2 * (x * z + w * y)
+    R[1, 0] = 2 * (x * y + w * z)
+    R[1, 1] = 1 - 2 * (x * x + z * z)
+    R[1, 2] = 2 * (y * z - w * x)
+    R[2, 0] = 2 * (x * z - w * y)
+    R[2, 1] = 2 * (y * z + w * x)
+    R[2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+@_jit
+def skew(a):
+    S = np.zeros((3, 3))
+    S[0, 1] = -a[2]
+    S[0, 2] = a[1]
+    S[1, 0] = a[2]
+    S[1, 2] = -a[0]
+    S[2, 0] = -a[1]
+    S[2, 1] = a[0]
+    return S
+
+
+@_jit
+def quat_mul(a, b):
+    out = np.empty(4)
+    out[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3]
+    out[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2]
+    out[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1]
+    out[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]
+    return out
+
+
+@_jit
+def rotvec_quat(r):
+    """Quaternion of the rotation vector r (rad)."""
+    a = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+    out = np.empty(4)
+    if a < 1e-9:
+        out[0] = 1.0
+        out[1] = 0.5 * r[0]
+        out[2] = 0.5 * r[1]
+        out[3] = 0.5 * r[2]
+    else:
+        s = math.sin(0.5 * a) / a
+        out[0] = math.cos(0.5 * a)
+        out[1] = s * r[0]
+        out[2] = s * r[1]
+        out[3] = s * r[2]
+    return out
+
+
+@_jit
+def _f_rows(P, dt, Mv, Mt, out):
+    """out = F P for F = I + A dt (see predict); explicit loops (14 x 14 is too small for BLAS)."""
+    n = P.shape[0]
+    for j in range(n):
+        for i in range(3):
+            out[EP + i, j] = P[EP + i, j] + dt * P[EV + i, j]
+            sv = P[EV + i, j]
+            st = P[ETH + i, j]
+            for k in range(3):
+                sv += Mv[i, k] * P[ETH + k, j]
+                st += Mt[i, k] * P[EBG + k, j]
+            out[EV + i, j] = sv
+            out[ETH + i, j] = st
+        for i in range(EBG, n):
+            out[i, j] = P[i, j]
+
+
+@_jit
+def predict(x, P, gyro, accel, gyro_prev, accel_prev, dt, q_acc, q_gyr, q_bg, q_wind):
+    """Strapdown propagation of the nominal state and the error covariance over dt.
+
+    Trapezoidal mean of the previous and present IMU samples (the samples are instantaneous
+    readings at the control rate).  Returns the NED specific force (for the outputs).
+    """
+    bg = x[IBG:IBG + 3]
+    w = 0.5 * (gyro + gyro_prev) - bg
+    f_b = 0.5 * (accel + accel_prev)
+    q = x[IQ:IQ + 4]
+    R0 = dcm(q)
+    # attitude: rotate by w dt in the body frame
+    qn = quat_mul(q, rotvec_quat(w * dt))
+    n = math.sqrt(qn[0] ** 2 + qn[1] ** 2 + qn[2] ** 2 + qn[3] ** 2)
+    qn = qn / n
+    R1 = dcm(qn)
+    f_n = 0.5 * (R0 @ f_b + R1 @ f_b)
+    a = f_n.copy()
+    a[2] += G
+    x[IP:IP + 3] += x[IV:IV + 3] * dt + 0.5 * a * dt * dt
+    x[IV:IV + 3] += a * dt
+    x[IQ:IQ + 4] = qn
+    # covariance P <- F P F^T with F = I + A dt, A sparse (dp/dv = I, dv/dtheta = -[f_n]x,
+    # dtheta/dbg = -R): F P is three block-row updates; F P F^T = (F (F P)^T)^T
+    Mv = -skew(f_n) * dt
+    Mt = -R1 * dt
+    Pa = np.empty((N_ERR, N_ERR))
+    _f_rows(P, dt, Mv, Mt, Pa)
+    _f_rows(Pa.T, dt, Mv, Mt, P)  # F (F P)^T = F P F^T (symmetric)
+    for i in range(3):
+        P[EV + i, EV + i] += q_acc * q_acc * dt
+        P[ETH + i, ETH + i] += q_gyr * q_gyr * dt
+        P[EBG + i, EBG + i] += q_bg * q_bg * dt
+    for i in range(2):
+        P[EW + i, EW + i] += q_wind * q_wind * dt
+    return f_n
+
+
+@_jit
+def _ph(P, h, ph):
+    """ph = P h; returns h^T P h."""
+    n = P.shape[0]
+    hph = 0.0
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += P[i, j] * h[j]
+        ph[i] = acc
+        hph += h[i] * acc
+    return hph
+
+
+@_jit
+def scalar_update(P, dx, h, y, r, gate):
+    """Sequential scalar Kalman update: innovation y (against the nominal state, before dx),
+    measurement row h (14), noise variance r.  Innovations beyond ``gate`` sigmas are
+    rejected (returns 0 then, 1 if used)."""
+    n = P.shape[0]
+    ph = np.empty(n)
+    s = _ph(P, h, ph) + r
+    nu = y
+    for i in range(n):
+        nu -= h[i] * dx[i]
+    if nu * nu > gate * gate * s:
+        return 0
+    for i in range(n):
+        ki = ph[i] / s
+        dx[i] += ki * nu
+        for j in range(n):
+            P[i, j] -= ki * ph[j]
+    return 1
+
+
+@_jit
+def wind_only_update(P, dx, h, y, r, gate):
+    """Scalar update whose gain is restricted to the wind states (a model-based pseudo-measurement
+    must not steer position, velocity or attitude); Joseph form, so P stays consistent with
+    the sub-optimal gain: P - k ph^T - ph k^T + s k k^T."""
+    n = P.shape[0]
+    ph = np.empty(n)
+    s = _ph(P, h, ph) + r
+    nu = y
+    for i in range(n):
+        nu -= h[i] * dx[i]
+    if nu * nu > gate * gate * s:
+        return 0
+    k0 = ph[EW] / s
+    k1 = ph[EW + 1] / s
+    dx[EW] += k0 * nu
+    dx[EW + 1] += k1 * nu
+    for j in range(n):
+        P[EW, j] -= k0 * ph[j]
+        P[EW + 1, j] -= k1 * ph[j]
+        P[j, EW] -= ph[j] * k0
+        P[j, EW + 1] -= ph[j] * k1
+    P[EW, EW] += s * k0 * k0
+    P[EW, EW + 1] += s * k0 * k1
+    P[EW + 1, EW] += s * k1 * k0
+    P[EW + 1, EW + 1] += s * k1 * k1
+    return 1
+
+
+@_jit
+def inject(x, P, dx):
+    """Fold the error estimate into the nominal state; dx is zeroed."""
+    x[IP:IP + 3] += dx[EP:EP + 3]
+    x[IV:IV + 3] += dx[EV:EV + 3]
+    qc = quat_mul(rotvec_quat(dx[ETH:ETH + 3]), x[IQ:IQ + 4])
+    x[IQ:IQ + 4] = qc / math.sqrt(qc[0] ** 2 + qc[1] ** 2 + qc[2] ** 2 + qc[3] ** 2)
+    x[IBG:IBG + 3] += dx[EBG:EBG + 3]
+    x[IW:IW + 2] += dx[EW:EW + 2]
+    dx[:] = 0.0
+    n = P.shape[0]
+    for i in range(n):
+        for j in range(i + 1, n):
+            m = 0.5 * (P[i, j] + P[j, i])
+            P[i, j] = m
+            P[j, i] = m
+
+
+@_jit
+def air_rows(x, P, dx, u_pitot, r_pitot, r_side, side_ref, gate):
+    """Pitot (payload-x component of the air velocity) and side-slip pseudo-measurement
+    (payload-y component ~ side_ref): both h = e_i^T R^T (v - w), w = [wn, we, 0]."""
+    R = dcm(x[IQ:IQ + 4])
+    a_n = x[IV:IV + 3].copy()
+    a_n[0] -= x[IW]
+    a_n[1] -= x[IW + 1]
+    Rt = R.T
+    a_b = Rt @ a_n
+    J_th = Rt @ skew(a_n)
+    used = 0
+    for axis in range(2):
+        h = np.zeros(N_ERR)
+        h[EV:EV + 3] = Rt[axis]
+        h[ETH:ETH + 3] = J_th[axis]
+        h[EW] = -Rt[axis, 0]
+        h[EW + 1] = -Rt[axis, 1]
+        if axis == 0:
+            used += scalar_update(P, dx, h, u_pitot - a_b[0], r_pitot, gate)
+        else:
+            used += wind_only_update(P, dx, h, side_ref - a_b[1], r_side, gate)
+    return used
+
+
+@_jit
+def mag_rows(x, P, dx, m_unit_b, m_ref_n, r_mag, gate):
+    """Magnetometer direction: h = R^T m_n (unit vectors), three scalar rows."""
+    R = dcm(x[IQ:IQ + 4])
+    Rt = R.T
+    pred = Rt @ m_ref_n
+    J = Rt @ skew(m_ref_n)
+    used = 0
+    for i in range(3):
+        h = np.zeros(N_ERR)
+        h[ETH:ETH + 3] = J[i]
+        used += scalar_update(P, dx, h, m_unit_b[i] - pred[i], r_mag, gate)
+    return used
+
+
+@_jit
+def gps_rows(P, dx, pos_err, vel_err, r_pos, r_vel, gate):
+    """GPS horizontal position (2 rows) and velocity (3 rows); the innovations are formed by the
+    caller against the delayed nominal state."""
+    used = 0
+    for i in range(2):
+        h = np.zeros(N_ERR)
+        h[EP + i] = 1.0
+        used += scalar_update(P, dx, h, pos_err[i], r_pos, gate)
+    for i in range(3):
+        h = np.zeros(N_ERR)
+        h[EV + i] = 1.0
+        used += scalar_update(P, dx, h, vel_err[i], r_vel, gate)
+    return used
+
+
+@_jit
+def height_row(P, dx, d_err, r):
+    """A measurement of the down position (baro: -(altitude - origin))."""
+    h = np.zeros(N_ERR)
+    h[EP + 2] = 1.0
+    return scalar_update(P, dx, h, d_err, r, 1e9)
+
+
+# prm layout of imu_step
+K_QACC, K_QGYR, K_QBG, K_QWIND, K_RMAG, K_MREF, K_RBARO, K_RPITOT, K_RSIDE, K_GATE, K_VMIN = (
+    0, 1, 2, 3, 4, 5, 8, 9, 10, 11, 12)
+K_BETA_K, K_BETA_MAX, K_BETA_TAU, K_ARM = 13, 14, 15, 16
+N_PRM = 17
+
+
+@_jit
+def imu_step(x, P, dx, gyro, accel, gyro_prev, accel_prev, dt, mag_b, baro_d, u_pitot, prm):
+    """One filter step at an IMU sample: predict, then magnetometer, barometer, pitot and
+    side-slip rows, then inject.  ``baro_d`` is the baro down position (NaN: none),
+    ``u_pitot`` the pitot airspeed (below prm[K_VMIN]: not used).  Returns the NED specific
+    force of the step."""
+    f_n = predict(x, P, gyro, accel, gyro_prev, accel_prev, dt, prm[K_QACC], prm[K_QGYR], prm[K_QBG],
+                  prm[K_QWIND])
+    mn = math.sqrt(mag_b[0] ** 2 + mag_b[1] ** 2 + mag_b[2] ** 2)
+    if mn > 1e-6:
+        mag_rows(x, P, dx, mag_b / mn, prm[K_MREF:K_MREF + 3], prm[K_RMAG], prm[K_GATE])
+    if baro_d == baro_d:
+        height_row(P, dx, baro_d - x[IP + 2], prm[K_RBARO])
+    if u_pitot > prm[K_VMIN]:
+        # side-slip reference: the canopy skids out of a turn, ~ K V r (fit over the model's turn trims)
+        R = dcm(x[IQ:IQ + 4])
+        w = gyro - x[IBG:IBG + 3]
+        r_n = R[2, 0] * w[0] + R[2, 1] * w[1] + R[2, 2] * w[2]
+        # the canopy's turn rate: the payload's yaw rate low-passed (its relative yaw swings out)
+        x[IRF] += (r_n - x[IRF]) * min(1.0, dt / prm[K_BETA_TAU])
+        side = prm[K_BETA_K] * u_pitot * x[IRF]
+        lim = prm[K_BETA_MAX]
+        side = -lim if side < -lim else lim if side > lim else side
+        # the payload swings under the canopy: its y velocity relative to the canopy's is -p L
+        side -= w[0] * prm[K_ARM]
+        air_rows(x, P, dx, u_pitot, prm[K_RPITOT], prm[K_RSIDE], side, prm[K_GATE])
+    inject(x, P, dx)
+    return f_n
+
+
+@_jit
+def gps_step(x, P, dx, pos_err, vel_err, r_pos, r_vel, gate):
+    """GPS rows (innovations against the delayed state, formed by the caller), then inject."""
+    used = gps_rows(P, dx, pos_err, vel_err, r_pos, r_vel, gate)
+    inject(x, P, dx)
+    return used
+
+
+N_OUT = 25
+
+
+@_jit
+def outputs(x, P, gyro, out):
+    """The navigation outputs in one vector: pos (0:3), vel (3:6), quat (6:10), roll pitch yaw
+    (10:13), bias-corrected gyro (13:16), wind N E (16:18), 1-sigma horizontal position (18),
+    horizontal wind (19), attitude (20), payload-y, -x air velocity (21, 22), |air velocity| (23), payload-z air velocity (24)."""
+    out[0:6] = x[0:6]
+    q = x[IQ:IQ + 4]
+    out[6:10] = q
+    w, qx, qy, qz = q[0], q[1], q[2], q[3]
+    out[10] = math.atan2(2 * (w * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
+    s = 2 * (w * qy - qz * qx)
+    out[11] = math.asin(-1.0 if s < -1.0 else 1.0 if s > 1.0 else s)
+    out[12] = math.atan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    out[13:16] = gyro - x[IBG:IBG + 3]
+    out[16:18] = x[IW:IW + 2]
+    out[18] = math.sqrt(P[EP, EP] + P[EP + 1, EP + 1])
+    out[19] = math.sqrt(P[EW, EW] + P[EW + 1, EW + 1])
+    out[20] = math.sqrt(P[ETH, ETH] + P[ETH + 1, ETH + 1] + P[ETH + 2, ETH + 2])
+    R = dcm(q)
+    a0 = x[IV] - x[IW]
+    a1 = x[IV + 1] - x[IW + 1]
+    a2 = x[IV + 2]
+    out[21] = R[0, 1] * a0 + R[1, 1] * a1 + R[2, 1] * a2
+    out[22] = R[0, 0] * a0 + R[1, 0] * a1 + R[2, 0] * a2
+    out[23] = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    out[24] = R[0, 2] * a0 + R[1, 2] * a1 + R[2, 2] * a2
