@@ -272,3 +272,69 @@ def test_vehicle_stops_when_the_caller_is_killed(tmp_path):
     while _vehicles_with(str(tmp_path)) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not _vehicles_with(str(tmp_path))
+
+
+# ------------------------------------------------------------------ report metrics (synthetic)
+def _synthetic_flight(offset_m: float, loiter_r: float):
+    """A recorder fed a straight flight 0 -> item 0 -> item 1 at ``offset_m`` to the right of the
+    track, then a circle of radius ``loiter_r`` about item 2 (LOITER_UNLIM, 60 m)."""
+    from ppg_sitl.fly.missionfile import Item, Mission
+    from ppg_sitl.fly.record import Recorder
+    from ppg_sitl.fly.report import EARTH_R, build_report
+
+    lat0, lon0 = 47.0, 8.0
+    kn = math.radians(1.0) * EARTH_R
+    ke = kn * math.cos(math.radians(lat0))
+
+    def ll(n, e):
+        return lat0 + n / kn, lon0 + e / ke
+
+    pts = [(400.0, 0.0), (400.0, 400.0), (0.0, 400.0)]
+    items = [Item(i, M.MAV_FRAME_GLOBAL, M.MAV_CMD_NAV_WAYPOINT, lat_deg=ll(*p)[0], lon_deg=ll(*p)[1],
+                  alt_m=500.0) for i, p in enumerate(pts[:2])]
+    items.append(Item(2, M.MAV_FRAME_GLOBAL, M.MAV_CMD_NAV_LOITER_UNLIM, param3=60.0,
+                      lat_deg=ll(*pts[2])[0], lon_deg=ll(*pts[2])[1], alt_m=500.0))
+    m = Mission(name="synthetic", items=items, home=(lat0, lon0, 400.0))
+    rec = Recorder(m)
+    rec.auto_t = 0.0
+    rec.home = (lat0, lon0, 400.0)
+    rows, t = [], 0.0
+
+    def add(n, e):
+        nonlocal t
+        rows.append((t, *ll(n, e), 500.0, 0, 0, 0, 0, 0, 0, 8.0))
+        t += 1.0
+
+    for k in range(41):  # north along e = +offset (right of a northbound track is east)
+        add(10.0 * k, offset_m)
+    rec.reached.append((t - 0.5, 0))
+    rec.current.append((t - 0.2, 0))  # stale: sent just before the switch
+    for k in range(1, 41):  # east along n = 400 - offset (right of an eastbound track is south)
+        add(400.0 - offset_m, 10.0 * k)
+    rec.reached.append((t - 0.5, 1))
+    for k in range(1, 41):  # south to the circle
+        add(400.0 - 10.0 * k * (400.0 - loiter_r) / 400.0, 400.0)
+    rec.reached.append((t - 0.5, 2))
+    for k in range(200):
+        a = 2 * math.pi * k / 50.0
+        add(loiter_r * math.cos(a), 400.0 + loiter_r * math.sin(a))
+    rec.states = rows
+    rec.completed = True
+    return build_report(m, rec)
+
+
+def test_report_cross_track_and_loiter_on_a_known_track():
+    rep = _synthetic_flight(offset_m=3.0, loiter_r=60.0)
+    # leg 0 starts where AUTO began (0, +3 m): its line is not the offset one; leg 1 is flown
+    # 3 m to its right; leg 2 straight down its line until two loiter radii from the centre
+    assert [leg["from"] for leg in rep.legs] == [None, 0, 1]
+    assert rep.legs[1]["max_cross_track_m"] == pytest.approx(3.0, rel=1e-6)
+    assert rep.legs[2]["max_cross_track_m"] == pytest.approx(0.0, abs=1e-6)
+    assert rep.max_cross_track_m == pytest.approx(3.0, rel=1e-3)
+    assert 0.0 < rep.rms_cross_track_m < 3.0
+    assert rep.max_altitude_error_m == pytest.approx(0.0, abs=1e-6)
+    (lo,) = rep.loiter
+    assert lo["radius_mean_m"] == pytest.approx(60.0, rel=1e-3)
+    assert lo["radius_error_max_pct"] < 0.5
+    rep = _synthetic_flight(offset_m=3.0, loiter_r=70.0)
+    assert rep.loiter[0]["radius_error_max_pct"] == pytest.approx(100 * 10.0 / 60.0, rel=1e-2)

@@ -176,19 +176,31 @@ class GcsLink:
         count = M.MAVLink_mission_count_message(self.sysid, 1, len(items), mission_type)
         self.send(count)
         sent_any = False
+        sent_last = False
+        restarts = 0
         while time.monotonic() < deadline:
-            m = self.wait(("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"), 1.0,
+            m = self.wait(("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"), 3.0,
                           cond=lambda m: getattr(m, "mission_type", 0) == mission_type, idle=idle)
             if m is None:
                 if not sent_any:
                     self.send(count)  # the COUNT was lost
                 continue
             if m.get_type() == "MISSION_ACK":
+                # a refusal before the last item went out may belong to an upload the vehicle
+                # restarted (a COUNT sent twice): start over, a few times
+                if (int(m.type) == M.MAV_MISSION_OPERATION_CANCELLED and not sent_last
+                        and restarts < 3):
+                    restarts += 1
+                    sent_any = False
+                    self._queue.clear()
+                    self.send(count)
+                    continue
                 return int(m.type)
             seq = int(m.seq)
             if not 0 <= seq < len(items):
                 continue
             sent_any = True
+            sent_last = sent_last or seq == len(items) - 1
             it = items[seq]
             self.send(M.MAVLink_mission_item_int_message(
                 self.sysid, 1, seq, it.frame, it.command, it.current, it.autocontinue,

@@ -39,6 +39,7 @@ EARTH_R = 6378137.0
 CAPTURE_XT_M = 5.0
 CAPTURE_ALT_M = 2.0
 LOITER_SETTLE_S = 20.0
+STALE_CURRENT_S = 1.5  #: a MISSION_CURRENT naming an earlier item this soon after a switch is stale
 
 
 @dataclass
@@ -65,6 +66,7 @@ class Report:
     params: dict = field(default_factory=dict)
     wind: dict = field(default_factory=dict)
     loiter: list = field(default_factory=list)
+    legs: list = field(default_factory=list)  #: per leg: target, previous item, cross-track
     reached: list = field(default_factory=list)  #: [sim time, seq]
     statustext: list = field(default_factory=list)  #: the last warnings and up
     link: dict = field(default_factory=dict)
@@ -175,28 +177,36 @@ def _targets_over_time(rec: Recorder, items: list[Item], nav_seqs: list[int]):
     def next_nav(after: int):
         return next((s for s in nav_seqs if s > after), None)
 
-    events = sorted([(t, "r", s) for t, s in rec.reached] + [(t, "c", s) for t, s in rec.current])
+    # at one instant the item reached comes before the new current item
+    events = sorted([(t, 0, s) for t, s in rec.reached] + [(t, 1, s) for t, s in rec.current])
     out = []
     target = nav_seqs[0] if nav_seqs else None
-    prev = None
-    out.append((rec.auto_t or 0.0, target, prev))
+    out.append((rec.auto_t or 0.0, target, None))
+    reached: set[int] = set()
+
+    def prev_of(seq):
+        """The positional item before ``seq`` that was reached (the leg's start), or None."""
+        return next((q for q in reversed(nav_seqs) if q < seq and q in reached
+                     and by_seq[q].has_position), None)
+
     for t, kind, s in events:
         if rec.auto_t is not None and t < rec.auto_t:
             continue
-        if kind == "r":
+        if kind == 0:
+            reached.add(s)
             it = by_seq.get(s)
-            if it is not None and it.has_position:
-                prev = s
             new = next_nav(s)
             if it is not None and it.command in LOITER_COMMANDS | {M.MAV_CMD_NAV_RETURN_TO_LAUNCH} and new is None:
                 new = s  # the last loiter / RTL: keeps circling there
         else:
             new = s if s in nav_seqs else next_nav(s - 1)
-        if new is not None and new != target:
+            if (new is not None and new < (target or 0) and new in reached
+                    and t - out[-1][0] < STALE_CURRENT_S):
+                continue  # a MISSION_CURRENT sent before the switch, arriving after it (a DO_JUMP back
+                #           shows later, and stays)
+        if new is not None and (new != target or (kind == 0 and new == s)):
             target = new
-            out.append((t, target, prev))
-        elif kind == "r" and new == s:
-            out.append((t, target, prev))
+            out.append((t, target, prev_of(target)))
     return out
 
 
@@ -214,7 +224,7 @@ def _track_metrics(rep: Report, m: Mission, rec: Recorder, st: np.ndarray, loc: 
     for tt, s in rec.reached:
         reached_at.setdefault(s, tt)
     xt_cap, xt_all, alt_err = [], [], []
-    loiters = []
+    loiters, legs = [], []
     series_target = np.full(len(t), np.nan)
     for k, (t0, target, prev) in enumerate(sched):
         t1 = sched[k + 1][0] if k + 1 < len(sched) else math.inf
@@ -269,7 +279,12 @@ def _track_metrics(rep: Report, m: Mission, rec: Recorder, st: np.ndarray, loc: 
         xa = np.abs(xt[keep])
         xt_all.extend(xa.tolist())
         cap = np.nonzero(xa <= CAPTURE_XT_M)[0]
-        xt_cap.extend((xa[cap[0]:] if len(cap) else xa).tolist())
+        counted = xa[cap[0]:] if len(cap) else xa
+        xt_cap.extend(counted.tolist())
+        legs.append({"to": target, "from": prev, "t0": round(float(t[sel[0]]), 2),
+                     "length_m": round(L, 1), "captured": bool(len(cap)),
+                     "max_cross_track_m": round(float(counted.max()), 2) if len(counted) else None,
+                     "max_cross_track_all_m": round(float(xa.max()), 2) if len(xa) else None})
         if math.isfinite(talt):
             ae = np.abs(alt[sel] - talt)
             capa = np.nonzero(ae <= CAPTURE_ALT_M)[0]
@@ -281,6 +296,7 @@ def _track_metrics(rep: Report, m: Mission, rec: Recorder, st: np.ndarray, loc: 
     if alt_err:
         rep.max_altitude_error_m = float(max(alt_err))
     rep.loiter = loiters
+    rep.legs = legs
     act = np.array(rec.actuators, dtype=float).reshape(-1, 4)
     wp = [(it.seq, *map(float, loc.ne(it.lat_deg, it.lon_deg)), _item_alt_msl(it, home_alt), it.command)
           for it in items if it.has_position and not (m.wpl_home_item and it.seq == 0)]

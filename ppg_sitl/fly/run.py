@@ -273,7 +273,16 @@ def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_lim
         if time.monotonic() > t_up:
             raise FlyError(f"no telemetry from the vehicle in {STARTUP_WALL_S:.0f} s")
         link.pump(0.2)
-    link.heartbeat()
+    # the vehicle's clock moving: it is past its first autopilot update, which loads (on a
+    # cold cache: compiles, for a minute) the estimator's kernels; requests sent during that
+    # stall would be answered late and all at once
+    t_first = rec.t
+    while rec.t < t_first + 1.0:
+        check_alive()
+        if time.monotonic() > t_up:
+            raise FlyError(f"the vehicle's clock did not move in {STARTUP_WALL_S:.0f} s")
+        link.pump(0.2)
+        link.heartbeat()
     link.command_long(M.MAV_CMD_GET_HOME_POSITION, timeout=1.0, tries=2)
     wall_end = time.monotonic() + wall_limit
     items = m.items
