@@ -60,7 +60,7 @@ from autopilot.modes import (
 )
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M
 from ppg_sitl.sitl.mavlink.inputs import ActuatorCommand
-from ppg_sitl.sitl.mavlink.params import ParamDef
+from ppg_sitl.sitl.mavlink.param_protocol import ParamDef
 
 FORCE_ARM = 21196  #: COMPONENT_ARM_DISARM param2 magic: skip the checks
 WIND_TEXT_EVERY_S = 30.0

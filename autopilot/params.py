@@ -7,7 +7,7 @@ Controller take.
 
 from __future__ import annotations
 
-from ppg_sitl.sitl.mavlink.params import ParamDef
+from ppg_sitl.sitl.mavlink.param_protocol import ParamDef
 
 #: estimator parameters (name, default, min, max, unit, doc)
 ESTIMATOR_DEFS: list[ParamDef] = [

@@ -17,7 +17,7 @@ from autopilot import MODES
 from autopilot.core import Autopilot
 from autopilot.mission import LocalFrame
 from autopilot.modes import AUTO, GUIDED, LAND, LOITER, MANUAL, RTL
-from ppg_sitl.sitl.mavlink.commands import Command
+from ppg_sitl.sitl.mavlink.command_protocol import Command
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M
 from ppg_sitl.sitl.mavlink.inputs import ActuatorCommand
 from ppg_sitl.sitl.mavlink.missions import MissionItem, MissionProtocol, MissionStore

@@ -71,7 +71,7 @@ def test_all_zero_payload_keeps_one_byte_and_decodes():
 
 
 def test_the_vehicles_own_telemetry_frames_like_pymavlink(tmp_path):
-    from ppg_sitl.sitl.mavlink.telemetry import DEFAULT_RATES_HZ, statustext_msgs
+    from ppg_sitl.sitl.mavlink.streams import DEFAULT_RATES_HZ, statustext_msgs
     from ppg_sitl.sitl.process import SitlConfig, VehicleProcess
 
     p = VehicleProcess(SitlConfig(gcs=None, api=("127.0.0.1", 0), tlog=False, autopilot=None,

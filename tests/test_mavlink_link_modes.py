@@ -16,7 +16,7 @@ import time
 
 import pytest
 
-from ppg_sitl.sitl.mavlink.commands import Command
+from ppg_sitl.sitl.mavlink.command_protocol import Command
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M
 from ppg_sitl.sitl.mavlink.gcs_link import GcsLink
 from ppg_sitl.sitl.mavlink.modes import (

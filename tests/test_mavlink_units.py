@@ -17,8 +17,8 @@ from ppg_sitl.sitl.mavlink.dialect import new_codec  # noqa: E402
 from ppg_sitl.sitl.mavlink.endpoint import TlogWriter, UdpEndpoint, parse_hostport  # noqa: E402
 from ppg_sitl.sitl.mavlink.inputs import InputMixer  # noqa: E402
 from ppg_sitl.sitl.mavlink.missions import MissionProtocol, MissionStore  # noqa: E402
-from ppg_sitl.sitl.mavlink.params import ParamDef, ParamProtocol, ParamStore  # noqa: E402
-from ppg_sitl.sitl.mavlink.telemetry import StreamScheduler, statustext_msgs  # noqa: E402
+from ppg_sitl.sitl.mavlink.param_protocol import ParamDef, ParamProtocol, ParamStore  # noqa: E402
+from ppg_sitl.sitl.mavlink.streams import StreamScheduler, statustext_msgs  # noqa: E402
 
 GCS = new_codec(255, 190)
 

@@ -55,16 +55,16 @@ from ppg_sitl.sitl.config import (  # noqa: F401 (re-exported: others import the
 from ppg_sitl.sitl.contracts import has, owns_modes
 from ppg_sitl.sitl.links import MAX_DATAGRAMS_PER_TICK, Links, MessageRouter  # noqa: F401
 from ppg_sitl.sitl.logs import TRUTH_COLUMNS, FlightLogs  # noqa: F401 (re-exported)
-from ppg_sitl.sitl.mavlink.commands import CommandDispatcher
+from ppg_sitl.sitl.mavlink.command_protocol import CommandDispatcher
 from ppg_sitl.sitl.mavlink.dialect import mavlink
 from ppg_sitl.sitl.mavlink.gcs_link import GcsLink
 from ppg_sitl.sitl.mavlink.inputs import ActuatorCommand, InputMixer
 from ppg_sitl.sitl.mavlink.missions import MissionProtocol, MissionStore
 from ppg_sitl.sitl.mavlink.modes import ManualOnly, ModeService
-from ppg_sitl.sitl.mavlink.params import ParamProtocol, ParamStore
-from ppg_sitl.sitl.mavlink.sitl_params import build_param_defs
-from ppg_sitl.sitl.mavlink.telemetry import StreamScheduler, statustext_msgs
+from ppg_sitl.sitl.mavlink.param_protocol import ParamProtocol, ParamStore
+from ppg_sitl.sitl.mavlink.streams import StreamScheduler, statustext_msgs
 from ppg_sitl.sitl.mavlink.vehicle_commands import VehicleCommands
+from ppg_sitl.sitl.mavlink.vehicle_params import build_param_defs
 from ppg_sitl.sitl.mavlink.vehicle_telemetry import VehicleTelemetry
 from ppg_sitl.sitl.sensing import GPS_FEED_MIN_HZ, SensorSchedule, gps_feed_steps  # noqa: F401
 from ppg_sitl.sitl.vehicle_step import VehicleStep

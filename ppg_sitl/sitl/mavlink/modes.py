@@ -36,7 +36,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from ppg_sitl.sitl.mavlink.commands import all_finite
+from ppg_sitl.sitl.mavlink.command_protocol import all_finite
 from ppg_sitl.sitl.mavlink.dialect import mavlink
 
 M = mavlink

@@ -1,6 +1,6 @@
 """The commands the vehicle process serves itself (the autopilot slot serves the rest).
 
-Each handler gets a normalised :class:`~ppg_sitl.sitl.mavlink.commands.Command`
+Each handler gets a normalised :class:`~ppg_sitl.sitl.mavlink.command_protocol.Command`
 and returns a MAV_RESULT; what must go out after the COMMAND_ACK (the
 requested message) is left in ``process.after_ack``.  Served here:
 REQUEST_MESSAGE, SET/GET_MESSAGE_INTERVAL, GET_HOME_POSITION,
@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 
 from ppg_sitl.sim.geo import ned_to_geodetic
-from ppg_sitl.sitl.mavlink.commands import INT32_MAX, MSG_ID_MAX, whole
+from ppg_sitl.sitl.mavlink.command_protocol import INT32_MAX, MSG_ID_MAX, whole
 from ppg_sitl.sitl.mavlink.dialect import mavlink
 
 M = mavlink

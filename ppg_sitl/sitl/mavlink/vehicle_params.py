@@ -12,7 +12,7 @@ import logging
 import math
 
 from ppg_sitl.sitl.mavlink.inputs import N_RC, N_SERVO
-from ppg_sitl.sitl.mavlink.params import ParamDef
+from ppg_sitl.sitl.mavlink.param_protocol import ParamDef
 
 log = logging.getLogger(__name__)
 _warned: set[str] = set()
