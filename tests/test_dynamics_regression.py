@@ -31,6 +31,10 @@ from ppg_sitl.model.dynamics import (
 from ppg_sitl.model.frames import T_pc_t
 from ppg_sitl.model.integrate import Stepper, rk4_advance, rk4_batch, rk4_run, rk4_step
 from tests import reference_dynamics as refdyn
+from tests.reference_kinematics import t_pc
+from tests.test_model_balance import TENSION_CHECKS
+
+CHECKS = list(TENSION_CHECKS)  #: the tensions() residuals not zero by construction
 
 REF = Path(__file__).parent / "data" / "dynamics_reference.npz"
 RTOL = 1e-12
@@ -81,6 +85,7 @@ def test_derivatives_match_stored_reference(ref):
         _close(derivatives(*_args(ref, i)), ref["xdot"][i])
 
 
+@pytest.mark.slow
 def test_eom_and_reference_match_stored_reference(ref):
     for i in range(len(ref["X"])):
         for fn in (eom, refdyn.eom):
@@ -97,9 +102,10 @@ def test_tensions_match_stored_reference(ref):
         F_R, F_L, res = tensions(X, ref["xdot"][i], u, env, P, extra)
         _close(F_R, ref["F_R"][i], 1e-10)
         _close(F_L, ref["F_L"][i], 1e-10)
-        assert np.abs(res).max() < 1e-9
+        assert np.abs(res[CHECKS]).max() < 1e-9  # the balances that can fail (test_model_balance)
 
 
+@pytest.mark.slow
 def test_integrators_match_stored_reference(ref):
     h = float(ref["h"])
     P = ref["P"]
@@ -136,8 +142,10 @@ def test_body_rows_agree_with_body_terms(ref):
         B = np.empty((12, 9))
         derivatives_into(X, u, env, P, extra, np.empty(16), B, np.empty((8, 9)))  # leaves B
         R = B[:, 8]
-        # the reference builds T_pc as Rz(psi_pc) @ Ry(theta_pc) itself
+        # T_pc against two independent constructions, Rz(psi_pc) @ Ry(theta_pc) written out in
+        # tests/reference_dynamics.py and in tests/reference_kinematics.py
         _close(np.array(T_pc_t(X[8], X[9])).reshape(3, 3), T, 1e-15)
+        _close(T, t_pc(X[8], X[9]), 1e-15)
         E_ref = np.vstack([E_FpI, E_FcI, E_MpI, E_McI])
         assert np.all(E_ref[:, 8:] == 0.0)
         _close(B[:, 0:8], E_ref[:, 0:8], 1e-13)
@@ -149,7 +157,7 @@ def test_tension_residuals_vanish_at_random_states(ref):
         Xd = derivatives(X, u, env, P, extra)
         _, _, res = tensions(X, Xd, u, env, P, extra)
         # residuals are forces (N) / moments (N m) of bodies of ~100 kg at ~10 m/s^2
-        assert np.abs(res).max() < 1e-8, res
+        assert np.abs(res[CHECKS]).max() < 1e-8, res  # (the 5 slots zero by construction left out)
 
 
 def test_low_airspeed_branch(ref):
