@@ -66,6 +66,8 @@ FORCE_ARM = 21196  #: COMPONENT_ARM_DISARM param2 magic: skip the checks
 WIND_TEXT_EVERY_S = 30.0
 WIND_CLEAR_S = 10.0
 CHECK_EVERY_S = 0.5  #: failsafe checks
+GUIDANCE_RATE_HZ = 10.0  #: mode targets, mission sequencing and guidance (the loops run at control_rate_hz)
+_MANUAL = object()  #: _navigate's answer in MANUAL: the RC / servo inputs go through
 
 
 def guidance_param_defs() -> list[ParamDef]:
@@ -166,6 +168,7 @@ class Autopilot:
             self._mission_state(M.MISSION_STATE_NOT_STARTED if store.items(0) else M.MISSION_STATE_NO_MISSION, 0)
 
     def on_failsafe(self, kind: str, active: bool) -> None:
+        self._replan = True
         if kind == "gcs":
             self._failsafe("gcs", active, "GCS link lost", self.values["FS_GCS_ACTION"],
                            applies=self.mode in (LOITER, AUTO, GUIDED, MANUAL))
@@ -223,6 +226,7 @@ class Autopilot:
     def set_mode(self, mode) -> bool:
         if mode not in MODES:
             return False
+        self._replan = True
         if mode == AUTO:
             store = self._store()
             items = store.items(0) if store is not None else []
@@ -278,6 +282,7 @@ class Autopilot:
 
     # ------------------------------------------------------------------ mission
     def _mission_changed(self, mtype: int) -> None:
+        self._replan = True
         if mtype == 1:
             self.fence = Fence.from_items(self._store().items(1), self.frame) if self.frame else Fence()
             self._fence_items_pending = self.frame is None
@@ -344,6 +349,7 @@ class Autopilot:
 
     # ------------------------------------------------------------------ commands
     def handle_command(self, cmd):
+        self._replan = True
         c = cmd.command
         p = cmd.p
         if c == M.MAV_CMD_COMPONENT_ARM_DISARM:
@@ -491,6 +497,7 @@ class Autopilot:
 
     def _inbox(self, msgs) -> None:
         for m in msgs:
+            self._replan = True
             typ = m.get_type()
             if typ == "SET_POSITION_TARGET_GLOBAL_INT":
                 self._position_target(m)
@@ -560,49 +567,78 @@ class Autopilot:
         if self._gains_dirty:
             self.controller.gains = Gains.from_params(self.values)
             self._gains_dirty = False
+        # guidance (mode targets, mission, failsafes) at GUIDANCE_RATE_HZ, or at once after an event;
+        # the loops at the control rate on the latest setpoint
+        if self._replan or t >= self._next_guidance:
+            gdt = t - self._t_guidance if self._t_guidance is not None else dt
+            self._t_guidance = t
+            self._next_guidance = t + 1.0 / GUIDANCE_RATE_HZ - 1e-6
+            self._replan = False
+            self._sp = self._navigate(t, nav, max(gdt, dt))
+        sp = self._sp
+        if sp is _MANUAL:
+            return None
+        if sp is None:
+            return self._glide()
+        cmd = self.controller.update(dt, nav, sp)
+        self._last_cmd = cmd
+        return cmd
+
+    _replan = True
+    _next_guidance = 0.0
+    _t_guidance = None
+    _sp = None
+
+    def _navigate(self, t, nav, dt):
+        """The setpoint for the mode now; None: motor off and brakes off; _MANUAL: RC through."""
         if self.frame is None and nav.converged:
             h = getattr(self.process, "home", None)
             self.frame = LocalFrame(h[0], h[1]) if h is not None else LocalFrame(nav.lat_deg, nav.lon_deg)
             if h is None:
                 self._home_fallback = (nav.lat_deg, nav.lon_deg, nav.alt_msl_m)
+        mode = self.mode
         if not nav.converged or self.frame is None:
-            return None if self.mode == MANUAL else self._glide()
+            return _MANUAL if mode is MANUAL else None
         pos = self._pos(nav)
         if t >= self._next_check:
             self._next_check = t + CHECK_EVERY_S
             self._checks(t, nav, pos)
-        if self.mode == MANUAL:
-            return None
+            mode = self.mode
+        if mode is MANUAL:
+            return _MANUAL
         if self._landed:
-            return self._glide()
+            return None
         if self._need_target:
             seq = self._pending_start
             self._pending_start = None
-            if self.mode == AUTO and seq is not None:
+            if mode is AUTO and seq is not None:
                 self._need_target = False
                 self._start_mission(nav, pos, seq)
             else:
                 self._enter(nav, pos)
-        if self.mode == AUTO and self.runner is not None:
-            self.target = self.runner.update(t, pos, nav.alt_msl_m, nav.ground_speed_m_s, self._landed)
-        elif self.mode == RTL and self.target is not None and not getattr(self, "_rtl_reported", True):
-            d = math.hypot(pos[0] - self.target.n, pos[1] - self.target.e)
-            if abs(d - self.target.radius_m) < 0.25 * self.target.radius_m:
+        tg = self.target
+        if mode is AUTO and self.runner is not None:
+            tg = self.target = self.runner.update(t, pos, nav.alt_msl_m, 0.0, self._landed)
+        elif mode is RTL and tg is not None and not self._rtl_reported:
+            d = math.hypot(pos[0] - tg.n, pos[1] - tg.e)
+            if abs(d - tg.radius_m) < 0.25 * tg.radius_m:
                 self._rtl_reported = True
                 self._event("RTL: at home, loitering")
-        if self.target is None:
-            return self._glide()
+        if tg is None:
+            return None
         self.guidance.dt_s = dt
-        sp = self.guidance.update(nav, self.target, pos)
+        sp = self.guidance.update(nav, tg, pos)
         self._wind(t)
-        if self.target.kind == "land":
+        if tg.kind == "land":
             self._touchdown_check(t, nav, pos)
+            if self._landed:
+                return None
         if not self.armed:
             sp = Setpoint(sp.alt_msl_m, sp.forward_speed_m_s, sp.heading_rad, False,
                           sp.heading_rate_rad_s, sp.course_mode)
-        cmd = self.controller.update(dt, nav, sp)
-        self._last_cmd = cmd
-        return cmd
+        return sp
+
+    _rtl_reported = True
 
     def _glide(self) -> ActuatorCommand:
         """No estimate or landed: brakes off, motor off."""

@@ -52,7 +52,20 @@ def wait_text(v, needle, timeout):
     return m.text if m is not None else None
 
 
-def current_mode(v, timeout=5.0):
+def until_accepted(send, timeout=120.0):
+    """Repeat a command until ACCEPTED (the estimator must converge, ~20 s of simulated time, before
+    the vehicle has a position to go from); the last COMMAND_ACK."""
+    deadline = time.monotonic() + timeout
+    ack = None
+    while time.monotonic() < deadline:
+        ack = send()
+        if ack is not None and ack.result == M.MAV_RESULT_ACCEPTED:
+            return ack
+        time.sleep(0.2)
+    return ack
+
+
+def current_mode(v, timeout=20.0):
     hb = v.wait("HEARTBEAT", timeout, cond=lambda m: m.type == M.MAV_TYPE_PARAFOIL)
     return hb.custom_mode if hb is not None else None
 
@@ -85,12 +98,7 @@ def test_box_mission_in_auto_reaches_the_last_waypoint():
         assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
         assert v.upload_mission(str(MISSIONS / "box.plan")) == M.MAV_MISSION_ACCEPTED
         assert v.arm().result == M.MAV_RESULT_ACCEPTED  # armed already: accepted
-        ack = None
-        for _ in range(40):  # the estimator must have converged before AUTO has a position
-            ack = v.set_mode("AUTO")
-            if ack is not None and ack.result == M.MAV_RESULT_ACCEPTED:
-                break
-            time.sleep(0.2)
+        ack = until_accepted(lambda: v.set_mode("AUTO"))
         assert ack.result == M.MAV_RESULT_ACCEPTED
         reached = []
         deadline = time.monotonic() + 600
@@ -110,11 +118,7 @@ def test_rtl_loiters_at_home_within_ten_percent_of_the_radius():
     with start(params={"LOITER_RAD": 80}) as v:
         # out to a point 600 m north first (GUIDED), then home
         lat, lon = latlon_of(600.0, 0.0)
-        for _ in range(40):
-            ack = v.command_long(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.nan, lat, lon, 150)
-            if ack is not None and ack.result == M.MAV_RESULT_ACCEPTED:
-                break
-            time.sleep(0.2)
+        ack = until_accepted(lambda: v.command_long(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.nan, lat, lon, 150))
         assert ack.result == M.MAV_RESULT_ACCEPTED
         assert current_mode(v) == px4(6)
         deadline = time.monotonic() + 300
@@ -132,11 +136,7 @@ def test_rtl_loiters_at_home_within_ten_percent_of_the_radius():
 def test_guided_reposition_circles_the_new_point():
     with start() as v:
         lat, lon = latlon_of(-300.0, 400.0)
-        for _ in range(40):
-            ack = v.command_long(M.MAV_CMD_DO_REPOSITION, -1, 1, 70, math.nan, lat, lon, 140)
-            if ack is not None and ack.result == M.MAV_RESULT_ACCEPTED:
-                break
-            time.sleep(0.2)
+        ack = until_accepted(lambda: v.command_long(M.MAV_CMD_DO_REPOSITION, -1, 1, 70, math.nan, lat, lon, 140))
         assert ack.result == M.MAV_RESULT_ACCEPTED
         errs = circle_errors(v, (-300.0, 400.0), 70.0, 300.0)
         assert max(errs[1800:]) < 7.0, max(errs[1800:])
@@ -189,12 +189,7 @@ def test_home_line_of_a_wpl_file_is_not_flown():
     """MAVProxy's `wp load` sends line 0 (home, absolute frame, current) as item 0: skipped."""
     with start() as v:
         assert v.upload_mission(str(MISSIONS / "figure-eight.waypoints")) == M.MAV_MISSION_ACCEPTED
-        ack = None
-        for _ in range(40):
-            ack = v.command_long(M.MAV_CMD_MISSION_START, 0, 0)
-            if ack is not None and ack.result == M.MAV_RESULT_ACCEPTED:
-                break
-            time.sleep(0.2)
+        ack = until_accepted(lambda: v.command_long(M.MAV_CMD_MISSION_START, 0, 0))
         assert ack.result == M.MAV_RESULT_ACCEPTED and current_mode(v) == px4(4, 4)
         cur = v.wait("MISSION_CURRENT", 30.0, cond=lambda m: m.mission_state == M.MISSION_STATE_ACTIVE)
         assert cur is not None and cur.seq == 1
