@@ -230,7 +230,7 @@ class ImuMisalignment(_Base):
 class ThrustLine(_Base):
     name = "thrust_line"
     params = ("offset_m", "angle_deg")
-    signature = ("gyro_y", "acc_x", "acc_z", "pitch")
+    signature = IMU_CH + ("pitch", "airspeed", "vd")  # pitch plane, and the payload yaw mode it excites
     description = "thrust line below the payload CG by offset_m, tilted up by angle_deg"
 
     def prior_scale(self, model):
@@ -342,7 +342,7 @@ class ApparentMassScale(_Base):
         v.P[pk.A_AM:pk.A_AM + 36] = v.P[pk.A_AM:pk.A_AM + 36] * float(x[0])
 
     def random(self, model, rng):
-        return {"scale": rng.choice([rng.uniform(0.4, 0.6), rng.uniform(1.6, 2.0)])}
+        return {"scale": rng.choice([rng.uniform(0.75, 0.85), rng.uniform(1.3, 1.7)])}
 
 
 LIBRARY: dict[str, Effect] = {e.name: e for e in (

@@ -37,6 +37,7 @@ KCOL = {"gyro_x": 0, "gyro_y": 1, "gyro_z": 2, "acc_x": 3, "acc_y": 4, "acc_z": 
         "vn": 12, "ve": 13, "vd": 14, "airspeed": 15, "baro_alt_m": 11}
 ANGLES = ("roll", "pitch", "yaw")
 #: channels re-anchored at every shooting window: compared after their window's mean offset
+MAX_STEP_S = 0.0101
 #: the re-anchoring at a window's start averages the errors over this much of the previous window
 ANCHOR_S = 2.0
 ANCHORED = ("yaw", "north_m", "east_m", "down_m", "baro_alt_m")
@@ -78,7 +79,8 @@ class Replay:
         self.t = log.t
         self.n = len(log.t)
         self.dt = float(log.dt) if log.dt > 0 else float(np.median(np.diff(log.t)))
-        self.sub = max(1, int(sub))
+        # RK4 steps of at most MAX_STEP_S (stable and accurate on the model's -121 1/s mode)
+        self.sub = max(1, int(sub), int(math.ceil(self.dt / MAX_STEP_S - 1e-6)))
         self.h = self.dt / self.sub
         self.U = np.ascontiguousarray(log.inputs, dtype=float)
         self.channels = [c for c in CHANNELS if c in log.channels and np.isfinite(log.channels[c]).any()]
@@ -102,6 +104,20 @@ class Replay:
             if math.isfinite(v[j]):
                 return float(v[j])
         return None
+
+    def _initial_yaw(self, span_s: float = 1.0):
+        """Measured yaw at the first row: a straight line through the first span_s of samples
+        (unwrapped), so neither noise nor a steady turn biases it."""
+        y = self.log.channels.get("yaw")
+        if y is None:
+            return None
+        m = min(self.n, max(3, int(round(span_s / self.dt))))
+        t, v = self.t[:m], y[:m]
+        ok = np.isfinite(v)
+        if ok.sum() < 3:
+            return self._measured("yaw", 0)
+        a, b = np.polyfit(t[ok] - t[0], np.unwrap(v[ok]), 1)
+        return float(wrap(b))
 
     def _trim(self, v: Variant):
         key = (v.P.tobytes(), v.xp[XP_THR_OFFSET], v.xp[XP_THR_ANGLE])
@@ -151,7 +167,7 @@ class Replay:
     def initial_state(self, v: Variant):
         X, thrust = self._trim(v)
         X = X.copy()
-        yaw = self._measured("yaw", 0)
+        yaw = self._initial_yaw()
         if yaw is None:
             vn, ve = self._measured("vn", 0), self._measured("ve", 0)
             yaw = math.atan2(ve, vn) if vn is not None and ve is not None else 0.0

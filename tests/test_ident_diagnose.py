@@ -1,0 +1,112 @@
+"""diagnose on synthetic logs: every effect hidden and found, null -> none, look-alikes -> ambiguous,
+channels that cannot see an effect, and the fitted overlay flown in ``ppg-sitl simulate``."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from ppg_sitl.cli import main
+from ppg_sitl.ident import effects as fx
+from ppg_sitl.ident.diagnose import diagnose
+from ppg_sitl.ident.logs import IMU, read_csv, write_csv
+from ppg_sitl.ident.synth import synthesize
+from ppg_sitl.model.model import Model
+
+DURATION = 40.0  # one cycle of the rich excitation
+Z_MAX = 3.5      # recovered parameters within this many stated sigma of the truth
+
+
+@pytest.fixture(scope="module")
+def model():
+    return Model.load()
+
+
+def test_null_data_gives_none(model):
+    s = synthesize(model, "none", duration_s=DURATION, seed=3)
+    d = diagnose(model, s.log)
+    assert d.cause == "none"
+    assert d.parameters == {} and d.gain == {}
+    assert not any(c.strong for c in d.candidates)
+
+
+HIDDEN = [n for n in fx.LIBRARY if n != "turbulence"]
+
+
+@pytest.mark.parametrize("name", HIDDEN)
+def test_hidden_effect_is_found_with_its_parameters(model, name):
+    seed = 20 + HIDDEN.index(name)
+    truth = fx.get(name).random(model, np.random.default_rng(seed))
+    s = synthesize(model, name, truth, duration_s=DURATION, seed=seed)
+    d = diagnose(model, s.log)
+    assert d.cause == name, [(c.name, c.score, c.strong) for c in d.candidates]
+    for p, v in s.truth.items():
+        est = d.parameters[p]
+        assert est["sigma"] > 0
+        assert abs(est["value"] - v) <= Z_MAX * est["sigma"] + 1e-9 * max(abs(v), 1.0), (p, est, v)
+    # the gain is real: the held-out residual shrinks in the effect's signature channels
+    sig = [c for c in fx.get(name).signature if c in d.gain]
+    assert sig and all(d.gain[c]["rms_after"] <= d.gain[c]["rms_before"] for c in sig)
+
+
+def test_indistinguishable_effects_are_ambiguous(model):
+    # steady glide: a tilted IMU reads gravity like a constant accelerometer bias
+    s = synthesize(model, "imu_misalignment", {"pitch_deg": 3.0}, manoeuvre="none", duration_s=20.0, seed=5)
+    d = diagnose(model, s.log)
+    assert d.cause == "ambiguous"
+    assert "imu_bias" in d.separating and "imu_misalignment" in d.separating
+
+
+def test_wind_is_invisible_to_the_imu_alone(model, tmp_path):
+    s = synthesize(model, "wind", {"wind_n_m_s": -4.0}, duration_s=DURATION, seed=6)
+    p = tmp_path / "imu_only.csv"
+    write_csv(p, s.log.t, s.log.inputs, {c: s.log.channels[c] for c in IMU})
+    d = diagnose(model, read_csv(p))
+    assert d.cause != "wind"
+    assert any("wind: not identifiable from the channels present" in n and "airspeed" in n for n in d.notes)
+
+
+def test_cli_synth_diagnose_json_and_overlay_flies(tmp_path, capsys):
+    log = tmp_path / "m.csv"
+    assert main(["synth", "--hide", "mass_error:payload_mass_kg=104,payload_inertia_scale=1.4",
+                 "--duration", str(DURATION), "--seed", "9", "--out", str(log)]) == 0
+    capsys.readouterr()
+    rep = tmp_path / "rep"
+    assert main(["diagnose", str(log), "--json", "--report", str(rep), "--no-progress"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["cause"] == "mass_error"
+    assert {"name", "score"} <= set(out["candidates"][0])
+    assert abs(out["parameters"]["payload_mass_kg"]["value"] - 104.0) < 0.5
+    assert out["gain"]["gyro_z"]["rms_after"] < out["gain"]["gyro_z"]["rms_before"]
+    assert (rep / "report.md").is_file() and (rep / "responses.png").is_file() and (rep / "spectra.png").is_file()
+    overlay = out["overlay"]
+    # the overlay flies in simulate and reduces the residual it claims to (held-out part)
+    m = read_csv(log)
+    inp = tmp_path / "inputs.csv"
+    np.savetxt(inp, np.column_stack([m.t, m.inputs]), delimiter=",", header="t,thrust_N,delta_left,delta_right",
+               comments="")
+    rms = {}
+    for tag, veh in (("nominal", "default"), ("overlay", overlay)):
+        o = tmp_path / f"{tag}.csv"
+        assert main(["simulate", "--vehicle", veh, "--input", str(inp), "--duration", str(DURATION),
+                     "--rate", "100", "--out", str(o)]) == 0
+        sim = np.genfromtxt(o, delimiter=",", names=True)
+        held = sim["t"] >= 0.6 * DURATION
+        meas = np.interp(sim["t"][held], m.t, m.channels["gyro_z"])
+        rms[tag] = float(np.sqrt(np.mean((meas - sim["gyro_z_p"][held]) ** 2)))
+    assert rms["overlay"] < 0.5 * rms["nominal"], rms
+    claimed = out["gain"]["gyro_z"]
+    assert rms["nominal"] == pytest.approx(claimed["rms_before"], rel=0.2)
+
+
+def test_cli_errors_are_one_line(tmp_path, capsys):
+    assert main(["synth", "--hide", "nosuch", "--out", str(tmp_path / "x.csv")]) == 2
+    assert "unknown effect 'nosuch'" in capsys.readouterr().err
+    assert main(["synth", "--hide", "wind:speed=3", "--out", str(tmp_path / "x.csv")]) == 2
+    assert "wind has no parameter 'speed'" in capsys.readouterr().err
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time_s,gyro_x\n0,0\n")
+    assert main(["diagnose", str(bad)]) == 2
+    assert "missing column(s)" in capsys.readouterr().err
