@@ -57,10 +57,14 @@ class AutopilotOptional(Protocol):
     def nav_controller_output(self) -> Any:
         """A NAV_CONTROLLER_OUTPUT message, or None."""
 
+    nav: Any  #: its navigation estimate (autopilot.nav.NavState) or None: reported instead of the truth
+    fence_breached: bool  #: clears the GEOFENCE health bit in SYS_STATUS
+
 
 #: the names of AutopilotOptional's members
 AUTOPILOT_OPTIONAL = ("control_rate_hz", "armed", "modes", "custom_mode", "set_mode", "attach",
-                      "handle_command", "param_defs", "on_failsafe", "nav_controller_output", "nav")
+                      "handle_command", "param_defs", "on_failsafe", "nav_controller_output", "nav",
+                      "fence_breached")
 
 
 def has(obj, name: str) -> bool:
@@ -78,6 +82,7 @@ class Sensors(Protocol):
     """The sensor suite: samples from a truth record, noise drawn from its own stream."""
 
     gps_enabled: bool
+    gps_rate_hz: float  #: fixes a second (SIM_GPS_RATE sets it)
 
     def imu(self, truth, noise=None) -> Any: ...
 

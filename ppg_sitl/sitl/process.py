@@ -89,7 +89,7 @@ class VehicleProcess:
         self.k = 0  #: process steps (the process clock is k * dt)
         self.t = 0.0
         self.home = tuple(float(x) for x in cfg.home[:3])  #: reported home (DO_SET_HOME moves it)
-        self.origin = tuple(sim.home) if getattr(sim, "home", None) is not None else tuple(cfg.home)
+        self.origin = tuple(sim.home)  #: the simulation's NED origin (its home)
         self.epoch0 = time.time()
         self.armed = False
         self._truth = None
@@ -118,8 +118,7 @@ class VehicleProcess:
 
         # sensors at their own rates; the step and its command arbitration
         vs = self.vehicle.sensors
-        self.sensing = SensorSchedule(sim.sensors, self.dt, vs.imu_rate_hz,
-                                      float(getattr(sim.sensors, "gps_rate_hz", vs.gps_rate_hz)))
+        self.sensing = SensorSchedule(sim.sensors, self.dt, vs.imu_rate_hz, float(sim.sensors.gps_rate_hz))
         self.stepper = VehicleStep(self)
 
         # autopilot slot; its modes and parameters are part of the vehicle from the start

@@ -43,7 +43,7 @@ def gps_feed_steps(gps_rate_hz: float, dt: float) -> int:
 
 
 class SensorSchedule:
-    """Samples ``sensors`` (the sim's sensor suite: ``imu``, ``gps``, ``draw_imu_noise``) on the
+    """Samples ``sensors`` (:class:`~ppg_sitl.sitl.contracts.Sensors`) on the
     physics-step grid of ``dt``; :attr:`gps` is the latest fix, :meth:`latest_imu` the latest IMU
     sample.  ``imu_count`` and ``gps_count`` count the ticks and the fixes."""
 
@@ -57,12 +57,10 @@ class SensorSchedule:
         self.imu_count = 0
         self.gps_count = 0
         self._noise = None  #: the latest tick's noise while its sample is not computed
-        self._draw = getattr(sensors, "draw_imu_noise", None)  # a stand-in may lack it: imu() draws
         self.started = False
 
     def set_gps_rate(self, hz: float) -> None:
-        if hasattr(self.sensors, "gps_rate_hz"):
-            self.sensors.gps_rate_hz = float(hz)
+        self.sensors.gps_rate_hz = float(hz)
         self.gps_every = gps_feed_steps(hz, self.dt)
 
     def set_imu_rate(self, hz: float) -> None:
@@ -83,12 +81,8 @@ class SensorSchedule:
                 self.gps_count += 1
         if k % self.imu_every == 0:
             self.imu_count += 1
-            draw = self._draw
-            if draw is None:
-                self._sample(truth, None)
-                return
             try:
-                noise = draw()
+                noise = self.sensors.draw_imu_noise()
             except Exception as exc:  # noqa: BLE001
                 log.debug("imu noise draw failed: %s", exc)
                 return
@@ -100,7 +94,7 @@ class SensorSchedule:
     def _sample(self, truth: Callable, noise) -> None:
         self._noise = None
         try:
-            self.imu = self.sensors.imu(truth()) if noise is None else self.sensors.imu(truth(), noise)
+            self.imu = self.sensors.imu(truth(), noise)
         except Exception as exc:  # noqa: BLE001
             log.debug("imu sample failed: %s", exc)
 

@@ -53,6 +53,7 @@ class _Sensors:
         self.accel_noise_m_s2 = sensors_cfg.accel_noise_m_s2
         self.gyro_noise_rad_s = sensors_cfg.gyro_noise_rad_s
         self.gps_fix_type = sensors_cfg.gps_fix_type
+        self.gps_rate_hz = sensors_cfg.gps_rate_hz  # (every call gives a fix: the feed sets the rate)
 
     def draw_imu_noise(self):
         return self.rng.standard_normal(6)

@@ -19,6 +19,7 @@ import math
 
 from ppg_sitl.model.isa import G0_M_S2
 from ppg_sitl.sim.geo import ned_to_geodetic
+from ppg_sitl.sitl.contracts import has
 from ppg_sitl.sitl.mavlink.dialect import mavlink
 from ppg_sitl.sitl.mavlink.inputs import FUNC_BRAKE_LEFT, FUNC_BRAKE_RIGHT, FUNC_THROTTLE
 
@@ -119,9 +120,7 @@ class VehicleTelemetry:
 
     def armed(self) -> bool:
         ap = self.p.autopilot
-        if ap is not None and hasattr(ap, "armed"):
-            return bool(ap.armed)
-        return self.p.armed
+        return bool(ap.armed) if has(ap, "armed") else self.p.armed
 
     def gps_ok(self) -> bool:
         return bool(self.p.sim.sensors.gps_enabled)
@@ -187,7 +186,7 @@ class VehicleTelemetry:
             health &= ~M.MAV_SYS_STATUS_PREARM_CHECK
         # the geofence bit is healthy unless the autopilot reports a breach (MAVProxy says "fence
         # breach" when the bit is clear)
-        if not getattr(p.autopilot, "fence_breached", False):
+        if not (has(p.autopilot, "fence_breached") and p.autopilot.fence_breached):
             health |= M.MAV_SYS_STATUS_GEOFENCE
         b = act.battery
         rem = int(round(100 * fin(b.remaining)))
@@ -254,7 +253,7 @@ class VehicleTelemetry:
         what the flight controller believes, as a real one does; HIL_STATE_QUATERNION stays
         the truth."""
         ap = self.p.autopilot
-        return getattr(ap, "nav", None) if ap is not None else None
+        return ap.nav if has(ap, "nav") else None
 
     def attitude(self, tr):
         n = self.estimate()
