@@ -340,6 +340,7 @@ def _n_steps(name):
     return 5000 if name == "touchdown" else 300
 
 
+@pytest.mark.slow  # 15 scenarios x 8000 steps, each on both paths
 @pytest.mark.parametrize("name", list(SCENARIOS))
 def test_compiled_step_matches_reference(name):
     v = load_vehicle("default")
@@ -378,6 +379,7 @@ def test_compiled_step_matches_reference(name):
     assert err.max() <= RTOL, (name, worst, t_new[worst], t_ref[worst])
 
 
+@pytest.mark.slow
 def test_scenarios_exercise_what_they_claim():
     """The scenarios reach the states they are meant to test (run on the reference)."""
     if NO_JIT:
