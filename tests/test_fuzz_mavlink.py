@@ -23,7 +23,9 @@ download must round-trip.
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import os
 import random
 import re
 import struct
@@ -413,6 +415,7 @@ def check(report: dict) -> None:
     assert report["mission"] is True, report["mission"]
 
 
+@pytest.mark.slow  # a vehicle subprocess (~20 s here with a warm numba cache)
 def test_fuzz_every_message_and_command(tmp_path, record_property):
     """The CI run: every message type 3 times typed + 2 times raw, every command 12 x 2 ways."""
     report = run_fuzz(tmp_path / "vehicle.log", seed=1, variants=3, raw_variants=2)
@@ -447,3 +450,87 @@ def test_raw_frames_are_what_pymavlink_parses():
             msgs = []
         n += sum(1 for m in msgs if m.get_type() == cls.name)
     assert n >= 0.9 * len(MESSAGE_CLASSES)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(importlib.util.find_spec("atheris") is None and not os.environ.get("CI"),
+                    reason="atheris is not installed")
+def test_coverage_guided_fuzz_of_parse_and_dispatch(tmp_path):
+    """atheris (libFuzzer) on the parse/dispatch path for a bounded time: no crash (see below)."""
+    corpus = tmp_path / "corpus"
+    corpus.mkdir()
+    cp = subprocess.run([sys.executable, __file__, "atheris", "-max_total_time=45", "-seed=1",
+                         f"-artifact_prefix={tmp_path}/", str(corpus)],
+                        capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    tail = "\n".join(ln for ln in cp.stderr.splitlines() if not ln.startswith("#"))[-4000:]
+    crashes = [f.name for f in tmp_path.iterdir() if f.name.startswith("crash-")]
+    assert cp.returncode == 0 and not crashes, f"atheris found a crash {crashes}:\n{tail}"
+    assert "Done" in cp.stderr, tail
+
+
+# ---------------------------------------------------------------------------- atheris (coverage-guided)
+def _atheris_main(argv: list[str]) -> None:
+    """``python tests/test_fuzz_mavlink.py atheris [libFuzzer options]``: coverage-guided fuzzing of
+    the parse and dispatch path in-process (endpoint parsing, VehicleProcess.handle with the bundled
+    autopilot, one step and its telemetry per input).  An input is a message index, target flags and
+    payload bytes, framed here with a valid CRC (or, for a first byte >= 224, a raw datagram).
+    A crash is: an exception from the handlers, a reply that fastpack had to saturate (a value was
+    accepted that its field cannot hold), or a non-finite float the dialect does not allow."""
+    import atheris
+
+    with atheris.instrument_imports(include=["ppg_sitl.sitl", "autopilot"],
+                                    exclude=["autopilot.ekf_kernel", "autopilot.estimator"]):
+        from ppg_sitl.sitl.mavlink import fastpack as fp
+        from ppg_sitl.sitl.mavlink.endpoint import UdpEndpoint
+        from ppg_sitl.sitl.process import SitlConfig, VehicleProcess
+        from ppg_sitl.testing.fakesim import FAKE
+
+    p = VehicleProcess(SitlConfig(gcs=None, api=("127.0.0.1", 0), tlog=False, sim=FAKE, start_agl_m=1e5))
+    ep = UdpEndpoint(("127.0.0.1", 9))
+    classes = MESSAGE_CLASSES
+
+    found: list[str] = []  # the process swallows what its telemetry raises: collected here
+
+    def emit(msg, endpoints):
+        n0 = fp.counts["saturated"]
+        fp.Frame(msg, p.sysid, p.compid).with_seq(0)
+        if fp.counts["saturated"] != n0:
+            found.append(f"{msg.get_type()} needed saturating: {msg.to_dict()}")
+        bad = nonfinite_fields(msg)
+        if bad:
+            found.append(f"non-finite fields {bad}")
+
+    p._emit = emit
+
+    def one_input(data: bytes) -> None:
+        if len(data) < 4:
+            return
+        if data[0] >= 224:
+            msgs = ep.parse_datagram(data[1:])
+        else:
+            cls = classes[(data[1] | data[2] << 8) % len(classes)]
+            types = dict(zip(cls.fieldnames, cls.fieldtypes))
+            payload = bytearray(data[4:4 + cls.unpacker.size])
+            # targets: ours or broadcast unless the flags say otherwise
+            off = 0
+            lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
+            for name in cls.ordered_fieldnames:
+                size = SIZES[types[name]] * max(1, lengths[name])
+                if name in ("target_system", "target_component") and off < len(payload) and data[3] & 1:
+                    payload[off] = (SYSID if name == "target_system" else 1) if data[3] & 2 else 0
+                off += size
+            msgs = ep.parse_datagram(raw_frame(cls, bytes(payload) or b"\0", data[0]))
+        for m in msgs:
+            p.handle(m, None)
+        p.step()
+        p.mission_proto.poll(time.monotonic())
+        p.param_proto.pump(200)
+        if found:
+            raise AssertionError(found[0])
+
+    atheris.Setup([sys.argv[0], *argv], one_input)
+    atheris.Fuzz()
+
+
+if __name__ == "__main__" and len(sys.argv) > 1 and sys.argv[1] == "atheris":
+    _atheris_main(sys.argv[2:])

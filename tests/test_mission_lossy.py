@@ -245,8 +245,8 @@ def lossy_vehicle():
         relay.close()
 
 
-@pytest.mark.parametrize("loss, seed", [(0.2, 2), pytest.param(0.1, 1, marks=pytest.mark.slow),
-                                        pytest.param(0.3, 3, marks=pytest.mark.slow)])
+@pytest.mark.slow  # a vehicle subprocess; ~30 s each
+@pytest.mark.parametrize("loss, seed", [(0.2, 2), (0.1, 1), (0.3, 3)])
 def test_qgc_like_client_uploads_and_downloads_through_a_lossy_link(lossy_vehicle, loss, seed):
     v, relay, port = lossy_vehicle(loss, seed)
     client = QgcLikeClient(port)
@@ -278,8 +278,8 @@ def test_qgc_like_client_uploads_and_downloads_through_a_lossy_link(lossy_vehicl
 
 @pytest.mark.skipif(importlib.util.find_spec("mavsdk") is None and not os.environ.get("CI"),
                     reason="mavsdk is not installed")
-@pytest.mark.parametrize("loss, seed", [(0.2, 5), pytest.param(0.3, 6, marks=pytest.mark.slow),
-                                        pytest.param(0.1, 4, marks=pytest.mark.slow)])
+@pytest.mark.slow  # a vehicle subprocess and MAVSDK; ~40 s each
+@pytest.mark.parametrize("loss, seed", [(0.2, 5), (0.3, 6), (0.1, 4)])
 def test_mavsdk_uploads_and_downloads_through_a_lossy_link(lossy_vehicle, tmp_path, loss, seed):
     v, relay, port = lossy_vehicle(loss, seed)
     rounds = 3

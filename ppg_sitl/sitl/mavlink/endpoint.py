@@ -98,7 +98,6 @@ class UdpEndpoint:
         the next one).  Bad data is counted in ``bad_packets``.
         """
         out = []
-        parser = self.parser
         for _ in range(max_datagrams):
             try:
                 data, addr = self.sock.recvfrom(4096)
@@ -111,29 +110,34 @@ class UdpEndpoint:
             self.recv_datagrams += 1
             self.recv_bytes += len(data)
             self.peer = addr
-            if not data or data[0] not in _MAGIC:
-                # UDP senders put whole packets in a datagram: one that does not start with a
-                # MAVLink magic byte is garbage, and pymavlink's byte-by-byte resync on it costs
-                # ~40 us per 300 bytes (a flood of it would eat the physics budget)
+            out.extend(self.parse_datagram(data))
+        return out
+
+    def parse_datagram(self, data: bytes) -> list:
+        """The MAVLink messages in one datagram (bad data counted in ``bad_packets``)."""
+        if not data or data[0] not in _MAGIC:
+            # UDP senders put whole packets in a datagram: one that does not start with a
+            # MAVLink magic byte is garbage, and pymavlink's byte-by-byte resync on it costs
+            # ~40 us per 300 bytes (a flood of it would eat the physics budget)
+            self.bad_packets += 1
+            return []
+        parser = self.parser
+        parser.buf = bytearray()
+        parser.buf_index = 0
+        parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+        try:
+            msgs = parser.parse_buffer(data)
+        except Exception:  # noqa: BLE001 - anything a random datagram may trigger
+            self.bad_packets += 1
+            return []
+        if parser.buf_len() > 0:
+            self.bad_packets += 1  # truncated tail
+        out = []
+        for m in msgs or ():
+            if isinstance(m, mavlink.MAVLink_bad_data) or m.get_type() == "BAD_DATA":
                 self.bad_packets += 1
-                continue
-            parser.buf = bytearray()
-            parser.buf_index = 0
-            parser.expected_length = mavlink.HEADER_LEN_V1 + 2
-            try:
-                msgs = parser.parse_buffer(data)
-            except Exception:  # noqa: BLE001 - anything a random datagram may trigger
-                self.bad_packets += 1
-                continue
-            if parser.buf_len() > 0:
-                self.bad_packets += 1  # truncated tail
-            if not msgs:
-                continue
-            for m in msgs:
-                if isinstance(m, mavlink.MAVLink_bad_data) or m.get_type() == "BAD_DATA":
-                    self.bad_packets += 1
-                else:
-                    out.append(m)
+            else:
+                out.append(m)
         return out
 
     def close(self) -> None:

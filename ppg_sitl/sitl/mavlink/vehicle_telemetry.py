@@ -231,7 +231,11 @@ class VehicleTelemetry:
 
     def nav_controller_output(self):
         nav = getattr(self.p.autopilot, "nav_controller_output", None)
-        return nav() if callable(nav) else None
+        m = nav() if callable(nav) else None
+        if m is not None:  # the autopilot's numbers: a NaN (an estimate not ready) is 0 on the wire
+            for f in ("nav_roll", "nav_pitch", "alt_error", "aspd_error", "xtrack_error"):
+                setattr(m, f, fin(getattr(m, f)))
+        return m
 
     def wind_cov(self):
         """The autopilot's wind estimate (WIND_COV: wind_x/y/z are the air's velocity, NED)."""
