@@ -267,3 +267,20 @@ def test_heartbeat_cannot_be_silenced(vehicle, iv):
     assert p.streams.interval_us(M.MAVLINK_MSG_ID_HEARTBEAT) == 1000000
     result, _ = command(p, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_HEARTBEAT, 5e5)
     assert result == M.MAV_RESULT_ACCEPTED
+
+
+def test_packable_saturates_in_place_for_pymavlink_signed_packing():
+    from ppg_sitl.sitl.mavlink.signing import Signing
+
+    msg = M.MAVLink_home_position_message(int(HUGE * 1e7), -2**40, NAN, INF, 1e300, -1e300,
+                                          [1.0, 1e300, 0.0, 0.0], 0.0, 0.0, 0.0, -5)
+    assert fastpack.packable(msg) is msg
+    assert (msg.latitude, msg.longitude, msg.altitude, msg.time_usec) == (2**31 - 1, -2**31, 0, 0)
+    assert msg.q[1] == fastpack.FLT_MAX and msg.y == fastpack.FLT_MAX
+    codec = new_codec(1, 1)
+    Signing(bytes(range(32))).attach(codec, outgoing=True)
+    buf = msg.pack(codec)  # signed: pymavlink's own packer
+    (back,) = new_codec(255, 190).parse_buffer(buf)
+    assert back.latitude == 2**31 - 1
+    st = M.MAVLink_statustext_message(6, b"hello", 0, 0)
+    assert fastpack.packable(st) is st and st.text == "hello"  # in range: untouched

@@ -116,7 +116,7 @@ def crc16(data: bytes) -> int:
 class _Layout:
     """How to turn one message class's instance into its payload bytes."""
 
-    __slots__ = ("unpacker", "crc_extra", "msgid", "values", "has_char", "kinds")
+    __slots__ = ("unpacker", "crc_extra", "msgid", "values", "has_char", "kinds", "fields")
 
     def __init__(self, cls):
         self.unpacker = cls.unpacker
@@ -127,6 +127,8 @@ class _Layout:
         lengths = dict(zip(names, cls.array_lengths))  # array_lengths follow the wire order,
         types = dict(zip(cls.fieldnames, cls.fieldtypes))  # fieldtypes the declared order
         arrays = [n for n in names if lengths.get(n, 0) and types.get(n) != "char"]
+        #: (name, number of values, is char[]) in wire order: how saturated values go back
+        self.fields = [(n, lengths.get(n, 0) if n in arrays else 1, types.get(n) == "char") for n in names]
         self.has_char = any(types.get(n) == "char" for n in names)
         if not arrays:
             get = attrgetter(*names)
@@ -157,6 +159,38 @@ def _layout(cls) -> _Layout:
     return lay
 
 
+def _wire_values(lay: _Layout, msg) -> list:
+    values = lay.values(msg)
+    if lay.has_char:  # char[] fields are held as str: bytes on the wire, as pymavlink packs them
+        values = [v.encode() if isinstance(v, str) else v for v in values]
+    return values
+
+
+def packable(msg):
+    """``msg`` itself, its fields saturated in place if one does not fit its type: for packing by
+    pymavlink (the signed path), which raises on such a value.  Costs one ``struct.pack`` when
+    everything fits (and then changes nothing)."""
+    lay = _layout(type(msg))
+    values = _wire_values(lay, msg)
+    try:
+        lay.unpacker.pack(*values)
+        return msg
+    except (struct.error, OverflowError, TypeError, ValueError):
+        pass
+    counts["saturated"] += 1
+    fixed = saturate(values, lay.kinds)
+    i = 0
+    for name, n, is_char in lay.fields:
+        if is_char:
+            setattr(msg, name, fixed[i].split(b"\0", 1)[0].decode("ascii", errors="replace"))
+        elif n > 1 or isinstance(getattr(msg, name), list | tuple):
+            setattr(msg, name, list(fixed[i:i + n]))
+        else:
+            setattr(msg, name, fixed[i])
+        i += n
+    return msg
+
+
 class Frame:
     """One message framed for sending; ``with_seq(seq)`` gives the wire bytes."""
 
@@ -164,9 +198,7 @@ class Frame:
 
     def __init__(self, msg, sysid: int, compid: int):
         lay = _layout(type(msg))
-        values = lay.values(msg)
-        if lay.has_char:  # char[] fields are held as str: bytes on the wire, as pymavlink packs them
-            values = [v.encode() if isinstance(v, str) else v for v in values]
+        values = _wire_values(lay, msg)
         try:
             payload = lay.unpacker.pack(*values)
         except (struct.error, OverflowError, TypeError, ValueError):
