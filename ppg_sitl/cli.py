@@ -10,7 +10,7 @@
     ppg-sitl vehicles   list the bundled vehicles
 
 Bad numbers, files or names give a one-line error and exit code 2: every verb's
-options go through the converters of :mod:`ppg_sitl.cli_args` (finite, in range),
+options go through the converters of :mod:`ppg_sitl.sitl.cli_args` (finite, in range),
 and a verb raises :class:`CliError` for what only shows once they are parsed.
 """
 
@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ppg_sitl import cli_args as ca
-from ppg_sitl.cli_args import CliError
+from ppg_sitl.sitl import cli_args as ca
+from ppg_sitl.sitl.cli_args import CliError
 
 __all__ = ["CliError", "build_parser", "main"]
 

@@ -15,8 +15,8 @@ import logging
 import os
 import sys
 
-from ppg_sitl import cli_args as ca
-from ppg_sitl.cli_args import CliError
+from ppg_sitl.sitl import cli_args as ca
+from ppg_sitl.sitl.cli_args import CliError
 
 #: most simultaneous instances (system ids 1..251)
 MAX_INSTANCE = 250

@@ -1,4 +1,4 @@
-"""Argument checking shared by every ``ppg-sitl`` verb.
+"""Argument checking shared by every ``ppg-sitl`` verb (``run`` here in sitl/, the others in cli.py).
 
 Each converter is an argparse ``type=``: it returns the value or raises
 ``argparse.ArgumentTypeError`` with a short reason.  :class:`Parser` prints a
@@ -13,9 +13,12 @@ import argparse
 import math
 import sys
 
+from ppg_sitl.model.isa import H_BOTTOM_M, H_TOP_M
+from ppg_sitl.sitl.mavlink.endpoint import parse_hostport
+
 #: the modelled atmosphere (ppg_sitl.model.isa): -500 m .. 20 km MSL
-ALT_MIN_M = -500.0
-ALT_MAX_M = 20000.0
+ALT_MIN_M = H_BOTTOM_M
+ALT_MAX_M = H_TOP_M
 #: the longest run or manoeuvre accepted (simulated seconds: about 11.6 days)
 DURATION_MAX_S = 1e6
 #: the highest finite real-time factor (beyond it, 'max' is what is meant)
@@ -109,8 +112,6 @@ def speedup(text: str) -> float:
 
 def hostport(text: str):
     """``HOST:PORT``, ``:PORT`` or ``PORT`` (port 1..65535)."""
-    from ppg_sitl.sitl.mavlink.endpoint import parse_hostport
-
     try:
         return parse_hostport(text)
     except ValueError as exc:
