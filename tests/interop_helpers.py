@@ -12,6 +12,7 @@ from __future__ import annotations
 import collections
 import math
 import os
+import socket
 import subprocess
 import sys
 import threading
@@ -94,6 +95,7 @@ class Watcher:
         self.sysid = sysid
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}", source_system=source_system,
                                                source_component=191, dialect="development")
+        self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)  # --speedup max
         self.msgs: collections.deque = collections.deque(maxlen=200000)
         self.sim_s = -math.inf
         self._cond = threading.Condition()
@@ -164,7 +166,7 @@ def radius_stats(states, lat: float, lon: float) -> tuple[float, float, float]:
 
 
 def check_loiter_end(w: Watcher, last_seq: int, lat: float, lon: float, radius: float,
-                     timeout: float = 240.0) -> dict:
+                     timeout: float = 600.0) -> dict:
     """The last item reached, then the circle flown within 10 % of ``radius`` for one turn after
     SETTLE_S; returns the figures (asserts)."""
     got = w.wait("MISSION_ITEM_REACHED", timeout, cond=lambda m: m.seq == last_seq)

@@ -58,7 +58,7 @@ def test_mavproxy_wp_load_arm_auto_flies_to_the_loiter(tmp_path):
         mark = mp.send("mode auto")
         assert mp.wait(r"AUTO>|Mode AUTO|Got COMMAND_ACK: DO_SET_MODE: ACCEPTED", 30, mark), mp.text(mark)
         last = items[-1]
-        out = check_loiter_end(w, last.seq, last.lat_deg, last.lon_deg, LOITER_R, timeout=300)
+        out = check_loiter_end(w, last.seq, last.lat_deg, last.lon_deg, LOITER_R)
         print("loiter", out)
         # every waypoint was reached on the way (line 0 is home, not flown)
         for it in items[1:]:

@@ -104,7 +104,7 @@ from tests.interop_helpers import (  # noqa: E402
 
 pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(not have_autopilot(), reason="no bundled autopilot yet")]
-FLIGHT_WALL_S = 120.0  #: ~100 s simulated at 10x, with margin for a loaded machine
+FLIGHT_WALL_S = 300.0  #: ~100 s simulated at 10x, with margin for a loaded machine
 
 
 def test_mavsdk_missionraw_arm_start_progress_to_the_end(tmp_path):
@@ -133,7 +133,7 @@ def test_mavsdk_missionraw_arm_start_progress_to_the_end(tmp_path):
             s = rep["steps"].get(name)
             assert s is not None and s["ok"], (name, s, rep["progress"][-5:], w.texts()[-10:])
         last = items[-1]
-        out = check_loiter_end(w, last.seq, last.lat_deg, last.lon_deg, LOITER_R, timeout=120)
+        out = check_loiter_end(w, last.seq, last.lat_deg, last.lon_deg, LOITER_R, timeout=300)
         print("loiter", out)
     finally:
         stop_vehicle(veh)

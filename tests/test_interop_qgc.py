@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import socket
 import time
 from pathlib import Path
 
@@ -48,6 +49,7 @@ class QgcLike:
         self.port = free_udp_port()
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}", source_system=255,
                                                source_component=190, dialect="development")
+        self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
         self.mav = self.conn.mav
         self._hb = 0.0
 
@@ -133,7 +135,7 @@ class QgcLike:
 def test_qgc_connection_sequence_then_mission_and_rtl(tmp_path):
     gcs = QgcLike()
     api = Watcher()
-    veh = start_vehicle(tmp_path, gcs.port, api.port, "10")
+    veh = start_vehicle(tmp_path, gcs.port, api.port, "max")
     try:
         assert gcs.recv("HEARTBEAT", 120) is not None, "vehicle did not start"
         # AUTOPILOT_VERSION via REQUEST_MESSAGE
@@ -168,14 +170,14 @@ def test_qgc_connection_sequence_then_mission_and_rtl(tmp_path):
         ack = gcs.cmd(M.MAV_CMD_DO_SET_STANDARD_MODE, M.MAV_STANDARD_MODE_MISSION)
         assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
         last = items[-1]
-        out = check_loiter_end(api, last.seq, last.lat_deg, last.lon_deg, LOITER_R, timeout=300)
+        out = check_loiter_end(api, last.seq, last.lat_deg, last.lon_deg, LOITER_R)
         print("mission loiter", out)
         # RTL (SAFE_RECOVERY): home, then the loiter at home (LOITER_RAD)
         s_rtl = api.sim_s
         ack = gcs.cmd(M.MAV_CMD_DO_SET_STANDARD_MODE, M.MAV_STANDARD_MODE_SAFE_RECOVERY)
         assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
         circle = 2 * math.pi * loiter_rad / 8.0  # ~300 m to home, settle, then one turn
-        assert api.wait_sim(s_rtl + 120.0 + circle, 300)
+        assert api.wait_sim(s_rtl + 120.0 + circle, 600)
         st = api.states(s_rtl + 120.0, s_rtl + 120.0 + circle)
         mean, lo, hi = radius_stats(st, HOME[0], HOME[1])
         assert abs(lo - loiter_rad) <= 0.1 * loiter_rad and abs(hi - loiter_rad) <= 0.1 * loiter_rad, \
@@ -187,7 +189,7 @@ def test_qgc_connection_sequence_then_mission_and_rtl(tmp_path):
 
 
 # ---------------------------------------------------------------- a pymavlink script flies a .plan
-def fly_plan_with_pymavlink(plan_path: Path, port: int, timeout: float = 300.0) -> dict:
+def fly_plan_with_pymavlink(plan_path: Path, port: int, timeout: float = 600.0) -> dict:
     """What a user's pymavlink script does: read the .plan (QGC JSON), upload it, arm, AUTO, wait for
     the last item.  Plain pymavlink, nothing from ppg_sitl."""
     from pymavlink import mavutil
@@ -195,6 +197,7 @@ def fly_plan_with_pymavlink(plan_path: Path, port: int, timeout: float = 300.0) 
     doc = json.loads(plan_path.read_text())
     items = doc["mission"]["items"]
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
+    conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)  # the vehicle runs at max speed
     try:
         assert conn.wait_heartbeat(timeout=120) is not None
         conn.mav.mission_count_send(1, 1, len(items), 0)
@@ -233,14 +236,14 @@ def test_pymavlink_script_flies_a_plan_file(tmp_path):
     plan = ROOT / "missions" / "box.plan"
     api = Watcher()
     gcs = free_udp_port()
-    veh = start_vehicle(tmp_path, gcs, api.port, "20")
+    veh = start_vehicle(tmp_path, gcs, api.port, "max")
     try:
         out = fly_plan_with_pymavlink(plan, gcs)
         assert out["reached"] and out["reached"][-1] == out["last"], out
         doc = json.loads(plan.read_text())
         it = doc["mission"]["items"][-1]
         assert it["command"] == M.MAV_CMD_NAV_LOITER_UNLIM
-        check_loiter_end(api, out["last"], it["params"][4], it["params"][5], it["params"][2], timeout=200)
+        check_loiter_end(api, out["last"], it["params"][4], it["params"][5], it["params"][2])
     finally:
         stop_vehicle(veh)
         api.close()
