@@ -51,6 +51,15 @@ def test_hidden_effect_is_found_with_its_parameters(model, name):
     assert sig and all(d.gain[c]["rms_after"] <= d.gain[c]["rms_before"] for c in sig)
 
 
+def test_turbulence_is_found_statistically(model):
+    s = synthesize(model, "turbulence", {"sigma_m_s": 1.0, "length_m": 40.0}, duration_s=DURATION, seed=1)
+    d = diagnose(model, s.log)
+    assert d.cause == "turbulence"
+    est = d.parameters["sigma_m_s"]
+    assert abs(est["value"] - 1.0) <= Z_MAX * est["sigma"]
+    assert abs(d.parameters["length_m"]["value"] - 40.0) <= Z_MAX * d.parameters["length_m"]["sigma"]
+
+
 def test_indistinguishable_effects_are_ambiguous(model):
     # steady glide: a tilted IMU reads gravity like a constant accelerometer bias
     s = synthesize(model, "imu_misalignment", {"pitch_deg": 3.0}, manoeuvre="none", duration_s=20.0, seed=5)

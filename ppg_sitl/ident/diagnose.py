@@ -161,6 +161,62 @@ def _evaluate_factory(data: _Data, effs, part):
     return evaluate
 
 
+TURB_CHANNELS = ("gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z", "roll", "pitch", "airspeed")
+TURB_LENGTHS_M = (25.0, 50.0, 100.0, 200.0)
+TURB_EXCESS = 1.5     #: nominal held-out cost per sample above which turbulence is considered
+TURB_MISFIT = 0.6     #: largest spread (std of log ratio over channels) of a matching variance pattern
+
+
+def _turbulence(data: _Data, res0, excess_cost: float) -> Candidate | None:
+    """Compare the nominal residual's excess variance per channel with the variance a unit gust
+    field of each length scale leaves (simulated, two realisations); the best match gives
+    sigma (the square root of the median ratio) and the length."""
+    from ppg_sitl.ident.synth import gust_history
+
+    chans = [c for c in TURB_CHANNELS if c in data.channels]
+    ex = {}
+    for c in chans:
+        j = data.channels.index(c)
+        r = np.concatenate([rr[:, j] for rr in res0])
+        r = r[np.isfinite(r)]
+        s2 = float(np.mean([rp.sigma[j] for rp in data.reps])) ** 2
+        ex[c] = float(np.var(r)) - s2
+    use = [c for c in chans if ex[c] > 0.5 * (np.mean([rp.sigma[data.channels.index(c)] for rp in data.reps]) ** 2)]
+    if len(use) < 3:
+        return None
+    unit = data.nominal.copy()
+    unit.xp[fx.XP_GUST] = 1.0
+    best = None
+    for L in TURB_LENGTHS_M:
+        V = {c: [] for c in use}
+        for seed in (1, 2):
+            for rp, o0 in zip(data.reps, data.nominal_out):
+                rp.gust = gust_history(rp.n, rp.dt, 1.0, L, np.random.default_rng(seed))
+                o = rp.run([unit])[0][0]
+                rp.gust = None
+                d = rp.predict(o, unit) - rp.predict(o0, unit)
+                for c in use:
+                    x = d[:, rp.channels.index(c)]
+                    V[c].append(float(np.nanvar(x)))
+        ratio = np.array([ex[c] / max(np.mean(V[c]), 1e-30) for c in use])
+        misfit = float(np.std(np.log(np.maximum(ratio, 1e-30))))
+        if best is None or misfit < best[0]:
+            best = (misfit, L, float(np.median(ratio)))
+    misfit, L, s2 = best
+    sigma = math.sqrt(max(s2, 0.0))
+    T = float(sum(rp.t[-1] - rp.t[0] for rp in data.reps))
+    n_eff = max(1.0, T / (2.0 * L / 9.0))
+    sig_sigma = sigma * 0.5 * math.sqrt(2.0 / n_eff) + 0.5 * sigma * misfit / math.sqrt(len(use))
+    e = fx.get("turbulence")
+    c = Candidate("turbulence", e.params, np.array([sigma, L]), np.array([sig_sigma, L]),
+                  e.nominal(data.model), score=0.0, significance=sigma / max(sig_sigma, 1e-12),
+                  signature_share=1.0)
+    c.strong = misfit < TURB_MISFIT and c.significance > 2.0
+    c.score = float(excess_cost) if c.strong else 0.0
+    c.note = f"variance pattern over {len(use)} channels, spread {misfit:.2f} (log ratio)"
+    return c
+
+
 def _plot_predictions(data: _Data, outs, variant, res) -> list:
     """Predictions on every row (also between GPS samples), with the anchored channels'
     window offsets as the comparison estimated them."""
@@ -347,6 +403,17 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
     elif J0 > n_held * 1.5:
         notes.append(f"a discrepancy remains (held-out cost {J0 / max(n_held, 1):.3g} per sample, 1 for "
                      "noise) that no effect of the library explains")
+    turb = None
+    want_turb = effects is None or "turbulence" in effects
+    if best is None and want_turb and J0 > TURB_EXCESS * n_held:
+        turb = _turbulence(data, res0, J0 - n_held)
+        if turb is not None:
+            cands.insert(0, turb)
+            if turb.strong:
+                cause = "turbulence"
+                notes = [n for n in notes if not n.startswith(("best candidate", "a discrepancy remains"))]
+                notes.append("turbulence is judged statistically: the residual variance per channel matches "
+                             "that of a random gust field (a random field cannot be replayed sample by sample)")
     show = best if best is not None else None
     stats_before = _series_stats(data, res0, data.held)
     stats_after, gain, params = {}, {}, {}
@@ -370,5 +437,7 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
                         "theil_before": b["theil"]["U"], "theil_after": a["theil"]["U"],
                         "whiteness_p_before": b["whiteness_p"], "whiteness_p_after": a["whiteness_p"]}
         params = {p: {"value": float(v), "sigma": float(s)} for p, v, s in zip(show.params, show.x, show.sigma)}
+    if cause == "turbulence":
+        params = {p: {"value": float(v), "sigma": float(sg)} for p, v, sg in zip(turb.params, turb.x, turb.sigma)}
     return Diagnosis(cause, cands, params, gain, stats_before, stats_after, notes, J0, n_held,
                      separating=separating, best=show, series=series)

@@ -150,7 +150,7 @@ class Turbulence(_Base):
         v.xp[XP_GUST] = float(x[0])
 
     def random(self, model, rng):
-        return {"sigma_m_s": rng.uniform(0.5, 1.5), "length_m": rng.uniform(30.0, 100.0)}
+        return {"sigma_m_s": rng.uniform(0.7, 1.5), "length_m": rng.uniform(25.0, 50.0)}
 
 
 class ActuatorLag(_Base):

@@ -38,6 +38,8 @@ KCOL = {"gyro_x": 0, "gyro_y": 1, "gyro_z": 2, "acc_x": 3, "acc_y": 4, "acc_z": 
 ANGLES = ("roll", "pitch", "yaw")
 #: channels re-anchored at every shooting window: compared after their window's mean offset
 MAX_STEP_S = 0.0101
+#: the measured initial velocity replaces the equilibrium one beyond this many standard errors
+IC_GATE = 4.0
 #: the re-anchoring at a window's start averages the errors over this much of the previous window
 ANCHOR_S = 2.0
 ANCHORED = ("yaw", "north_m", "east_m", "down_m", "baro_alt_m")
@@ -104,6 +106,34 @@ class Replay:
             if math.isfinite(v[j]):
                 return float(v[j])
         return None
+
+    def _initial_velocity(self, span_s: float = 2.0):
+        """(payload ground velocity NED at the first row, its standard error) from straight lines
+        through the first span_s of vn, ve, vd; None without all three."""
+        if "ic_v" in self._trim_cache:
+            return self._trim_cache["ic_v"]
+        out = None
+        m = min(self.n, max(3, int(round(span_s / self.dt))))
+        vals, ses = [], []
+        for ch in ("vn", "ve", "vd"):
+            y = self.log.channels.get(ch)
+            if y is None:
+                break
+            ok = np.isfinite(y[:m])
+            if ok.sum() < 3:
+                break
+            tt, yy = self.t[:m][ok] - self.t[0], y[:m][ok]
+            A = np.column_stack([np.ones_like(tt), tt])
+            coef, *_ = np.linalg.lstsq(A, yy, rcond=None)
+            dof = max(1, len(yy) - 2)
+            s2 = max(float(np.sum((yy - A @ coef) ** 2)) / dof, _floor(ch) ** 2)
+            cov = s2 * np.linalg.inv(A.T @ A)
+            vals.append(coef[0])
+            ses.append(math.sqrt(cov[0, 0]))
+        else:
+            out = (np.array(vals), float(np.linalg.norm(ses)))
+        self._trim_cache["ic_v"] = out
+        return out
 
     def _initial_yaw(self, span_s: float = 1.0):
         """Measured yaw at the first row: a straight line through the first span_s of samples
@@ -176,7 +206,20 @@ class Replay:
         yaw_p0 = _payload_yaw(X, l_c, l_p)
         X[12] = wrap(yaw - yaw_p0)
         C = C_bn(X[10], X[11], X[12])
+        v_air_ned = C.T @ X[0:3]
         X[0:3] = X[0:3] + C @ v.wind
+        meas = self._initial_velocity()
+        if meas is not None:
+            # a log need not start in equilibrium with the wind (a simulator started from a
+            # still-air trim, a gust): where the measured ground velocity is far from this
+            # variant's (beyond its standard error) it sets the initial inertial velocity
+            v0, se = meas
+            r_kin = payload_kinematics(X, l_c, l_p)
+            dv = r_kin[1] - C.T @ X[0:3]         # payload minus canopy velocity, NED
+            eq = v_air_ned + v.wind + dv         # this variant's equilibrium payload velocity
+            d = float(np.linalg.norm(v0 - eq))
+            K = 1.0 - math.exp(-0.5 * (d / (IC_GATE * se)) ** 2)
+            X[0:3] = C @ (v_air_ned + v.wind + K * (v0 - eq))
         r_ned = payload_kinematics(X, l_c, l_p)[0]
         pos = [self._measured(c, 0) for c in ("north_m", "east_m", "down_m")]
         X[13:16] = [(p if p is not None else 0.0) - r for p, r in zip(pos, r_ned)]

@@ -1,0 +1,53 @@
+"""A tlog recorded by ``ppg-sitl run`` with SIM_WIND_SPD/SIM_WIND_DIR is diagnosed as that wind."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import pytest
+
+from ppg_sitl.ident.diagnose import diagnose
+from ppg_sitl.ident.logs import LogError
+from ppg_sitl.ident.tlog import read_tlog
+from ppg_sitl.model.model import Model
+
+SPEED, FROM_DEG = 4.0, 60.0
+
+
+@pytest.fixture(scope="module")
+def tlog(tmp_path_factory):
+    d = tmp_path_factory.mktemp("windrun")
+    cmd = [sys.executable, "-m", "ppg_sitl.cli", "run", "--speedup", "max", "--duration", "90",
+           "--param", f"SIM_WIND_SPD={SPEED}", "--param", f"SIM_WIND_DIR={FROM_DEG}", "--seed", "2",
+           "--gcs-port", "0", "--api-port", "0", "--log-dir", str(d)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return next(d.glob("*.tlog"))
+
+
+def test_tlog_reads_the_documented_channels(tlog):
+    model = Model.load()
+    log = read_tlog(tlog, model.vehicle)
+    assert log.throttle and log.brake_rate == model.vehicle.brakes.rate_per_s
+    assert {"gyro_x", "acc_z", "roll", "yaw", "vn", "ve", "vd", "airspeed", "north_m"} <= set(log.present())
+    assert log.t[-1] > 80.0
+
+
+def test_tlog_with_sim_wind_is_diagnosed_as_that_wind(tlog):
+    model = Model.load()
+    d = diagnose(model, read_tlog(tlog, model.vehicle))
+    assert d.cause == "wind", [(c.name, c.score) for c in d.candidates]
+    wn, we = d.parameters["wind_n_m_s"]["value"], d.parameters["wind_e_m_s"]["value"]
+    speed = math.hypot(wn, we)
+    from_deg = math.degrees(math.atan2(-we, -wn)) % 360.0  # the air moves away from FROM_DEG
+    assert speed == pytest.approx(SPEED, abs=0.1 * SPEED)
+    assert abs((from_deg - FROM_DEG + 180.0) % 360.0 - 180.0) < 8.0
+
+
+def test_tlog_without_imu_is_refused(tmp_path):
+    p = tmp_path / "empty.tlog"
+    p.write_bytes(b"")
+    with pytest.raises(LogError, match="no HIGHRES_IMU, SCALED_IMU or RAW_IMU"):
+        read_tlog(p)
