@@ -7,6 +7,7 @@ model, ``--start-agl 5``) and by leaving the model's domain (a stand-in that fai
 from __future__ import annotations
 
 import math
+import struct
 import time
 
 import pytest
@@ -113,3 +114,51 @@ def test_vehicle_stopped_out_of_domain_serves_every_protocol():
         types = {m.get_type() for m in v.collect(1.5)}
         assert "HEARTBEAT" in types
         assert not types & {"ATTITUDE", "GLOBAL_POSITION_INT", "HIGHRES_IMU", "VFR_HUD"}, types
+
+
+def _process(tmp_path, **kw):
+    from ppg_sitl.sitl.process import SitlConfig, VehicleProcess
+    from ppg_sitl.testing.fakesim import FAKE
+
+    cfg = SitlConfig(sim=FAKE, gcs=None, api=("127.0.0.1", 0), autopilot=None, speedup=math.inf,
+                     log_dir=str(tmp_path), **kw)
+    p = VehicleProcess(cfg)
+    sent = []
+    p.links.emit = lambda msg, eps, _e=p.links.emit: (sent.append(msg), _e(msg, eps))[1]
+    return p, sent
+
+
+def test_failing_encoder_packer_or_tlog_does_not_stop_the_vehicle(tmp_path, caplog):
+    """An encoder that raises, a message that will not pack, a telemetry log that cannot be
+    written: each is counted and logged, and the vehicle steps on, sending the rest."""
+    p, sent = _process(tmp_path, tlog=True)
+
+    def boom():
+        raise OverflowError("an encoder that raises")
+
+    def unpackable(msg, eps, _e=p.links.emit):
+        if msg.get_type() == "HOME_POSITION":
+            raise struct.error("argument out of range")  # what an int32 overflow raised in packing
+        return _e(msg, eps)
+
+    p.telemetry.encoders[M.MAVLINK_MSG_ID_SYSTEM_TIME] = boom
+    p.links.emit = unpackable
+    with caplog.at_level("WARNING", logger="ppg_sitl.sitl.process"):
+        for _ in range(800):
+            p.step()
+    assert p.counts["service_errors"] >= 2
+    assert "telemetry 2 raised OverflowError" in caplog.text  # SYSTEM_TIME
+    assert "sending HOME_POSITION raised error" in caplog.text
+    p.links.emit = unpackable.__defaults__[0]  # packing works again
+    p.logs.tlog._f.close()  # writes now raise ValueError (as a full disk raises OSError)
+    for _ in range(400):
+        p.step()
+    assert p.tlog is None  # the log stopped; the vehicle did not
+    texts = [m.text for m in sent if m.get_type() == "STATUSTEXT"]
+    assert any("Telemetry log stopped" in t for t in texts)
+    n = len(sent)
+    for _ in range(400):
+        p.step()
+    assert "HEARTBEAT" in {m.get_type() for m in sent[n:]}  # still talking
+    assert p.k == 1600 and not p.failed
+    p.close()

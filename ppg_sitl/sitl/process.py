@@ -214,7 +214,11 @@ class VehicleProcess:
         return int(round((self.epoch0 + self.t) * 1e6))
 
     def _emit(self, msg, endpoints) -> None:
-        buf = self.links.emit(msg, endpoints)
+        try:
+            buf = self.links.emit(msg, endpoints)
+        except Exception as exc:  # noqa: BLE001 - a message that will not pack must not stop the vehicle
+            self.stepper.service_error(f"sending {msg.get_type()}", exc)
+            return
         self.counts["sent"] += 1
         if self.logs.tlog is not None:
             self.logs.packet(self.timestamp_us(), buf)
