@@ -195,3 +195,42 @@ def test_home_line_of_a_wpl_file_is_not_flown():
         assert cur is not None and cur.seq == 1
         m = v.wait("MISSION_ITEM_REACHED", 300.0)
         assert m is not None and m.seq == 1
+
+
+def test_telemetry_reports_the_estimate_and_hil_state_the_truth():
+    from ppg_sitl.sitl.process import SitlConfig, VehicleProcess
+
+    p = VehicleProcess(SitlConfig(gcs=None, api=("127.0.0.1", 0), tlog=False, speedup=math.inf))
+    try:
+        ap = p.autopilot
+        while p.t < 60.0 and ap.nav is None:
+            p.step()
+        nav = ap.nav
+        assert nav is not None, "the estimate did not converge in 60 s"
+        tel = p.telemetry
+        gp = tel.encode(M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+        assert gp.lat == round(nav.lat_deg * 1e7) and gp.alt == round(nav.alt_msl_m * 1000)
+        att = tel.encode(M.MAVLINK_MSG_ID_ATTITUDE)
+        assert att.yaw == pytest.approx(nav.yaw, abs=1e-6)
+        hud = tel.encode(M.MAVLINK_MSG_ID_VFR_HUD)
+        assert hud.airspeed == pytest.approx(nav.airspeed_m_s, rel=1e-6)
+        wc = tel.encode(M.MAVLINK_MSG_ID_WIND_COV)
+        assert wc.wind_x == pytest.approx(float(nav.wind_ned_m_s[0]), abs=1e-6)
+        hil = tel.encode(M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION)
+        tr = p.truth()
+        assert hil.vx == round(float(tr.vel_ned[0]) * 100)  # the truth, not the estimate
+    finally:
+        p.close()
+
+
+def test_run_start_line_says_where_to_connect():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "ppg_sitl.cli", "run", "--gcs-port", "0", "--api-port", "0",
+                          "--no-tlog", "--speedup", "max", "--duration", "0.5", "--disarmed", "--instance", "2"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    line = next(s for s in out.stdout.splitlines() if s.startswith("ppg-sitl: "))
+    assert "system id 3" in line and "GCS none" in line and "API none" in line
+    assert "mode LOITER" in line and "disarmed" in line and "bundled autopilot" in line
