@@ -310,8 +310,9 @@ class Autopilot:
         self.mission_complete = False
         self._mission_state(M.MISSION_STATE_ACTIVE, 1)
         start = seq
-        if start is None and store is not None and store.current > self.runner.first:
-            start = store.current  # resume where it was
+        finished = getattr(store, "mission_state", 0) == M.MISSION_STATE_COMPLETE
+        if start is None and store is not None and store.current > self.runner.first and not finished:
+            start = store.current  # resume where it was (a finished mission starts again)
         self.runner.start(start, pos, nav.alt_msl_m)
         self.target = self.runner.target()
 
@@ -357,13 +358,12 @@ class Autopilot:
         if c == M.MAV_CMD_MISSION_START:
             if not self.set_mode(AUTO):
                 return M.MAV_RESULT_DENIED
-            first = p(1)
-            self._pending_start = int(first) if math.isfinite(first) and first > 0 else None
+            first = p(1)  # MISSION_START runs the mission from its first item (param1), not resumes
+            self._pending_start = int(first) if math.isfinite(first) and first > 0 else 0
             self._need_target = True
-            if self._pending_start is not None:
-                store = self._store()
-                if store is not None and self._pending_start < len(store.items(0)):
-                    store.current = self._pending_start
+            store = self._store()
+            if store is not None and self._pending_start < len(store.items(0)):
+                store.current = self._pending_start
             return M.MAV_RESULT_ACCEPTED
         if c == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return self._mode_result(RTL)

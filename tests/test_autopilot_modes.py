@@ -198,6 +198,13 @@ def test_auto_flies_the_box_and_reports_progress():
     rig.run(200.0)
     assert abs(rig.dist_from(0.0, 0.0) - 80.0) < 8.0  # loitering at home
     assert rig.ap.target.alt_msl_m == HOME[2] + 100.0  # RTL_ALT
+    # a finished mission starts again from its first item (MISSION_START, or AUTO again)
+    n_reached = len(rig.reached())
+    assert rig.command(M.MAV_CMD_MISSION_START, 0, 0) == M.MAV_RESULT_ACCEPTED
+    rig.run(0.2)
+    assert rig.proc.missions.current == 0 and rig.proc.missions.mission_state == M.MISSION_STATE_ACTIVE
+    assert rig.run(300.0, until=lambda: len(rig.reached()) > n_reached)
+    assert rig.reached()[n_reached] == 0
 
 
 def test_unsupported_items_are_refused_at_upload():
