@@ -116,7 +116,9 @@ def synthesize(model, hide: str = "none", values: dict | None = None, manoeuvre:
     chans = {c: np.zeros(n) for c in ("gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z", "roll",
                                       "pitch", "yaw", "north_m", "east_m", "down_m", "vn", "ve", "vd",
                                       "airspeed", "baro_alt_m")}
-    log = Log(t, U, False, chans, [(0, n)], "synth", [], 0.0, 1.0 / RATE_HZ, ALT0_M)
+    # the truth starts from the glide trim: the replay gets no measured attitude or velocity
+    imu0 = {c: np.zeros(n) for c in ("gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z")}
+    log = Log(t, U, False, imu0, [(0, n)], "synth", [], 0.0, 1.0 / RATE_HZ, ALT0_M)
     rp = Replay(model, log, window_s=duration_s + 1.0, sub=4)
     rp.gust = gust
     out, ok = rp.run([v])
