@@ -327,7 +327,51 @@ def settle(v: Vehicle, quiet_s: float = 3.0, most_s: float = 120.0) -> None:
             return
 
 
-def run_fuzz(log_path, seed: int, variants: int, raw_variants: int, extra_args: tuple = ()) -> dict:
+def signed_phase(v: Vehicle, rnd: random.Random, cmds: list, n: int = 600) -> dict:
+    """Signing on (SETUP_SIGNING with a random key), a share of the fuzz again, signed: replies now
+    go through pymavlink's signing packer (not fastpack); an unsigned request is ignored; then
+    signing off again with a signed all-zero SETUP_SIGNING."""
+    from ppg_sitl.sitl.mavlink.signing import signing_timestamp
+
+    out: dict = {}
+    key = bytes(rnd.randrange(256) for _ in range(32))
+    v.conn.mav.setup_signing_send(SYSID, 1, list(key), signing_timestamp())
+    out["signing_on"] = v.wait("STATUSTEXT", 10.0, lambda m: "Signing key set" in m.text) is not None
+    v.conn.setup_signing(key, sign_outgoing=True)
+    start = len(v.received)
+    msgs = rnd.sample(cmds, min(n, len(cmds)))
+    msgs += [adversarial_message(cls, rnd) for cls in MESSAGE_CLASSES if cls.id not in SIGNING_OTHERS_ONLY]
+    rnd.shuffle(msgs)
+    for i, m in enumerate(msgs):
+        v.conn.mav.send(m)
+        if i % 16 == 15:
+            v.pump(0.004)
+    unsigned = new_codec(255, 190)  # no key: must be ignored
+    v.send_raw(M.MAVLink_command_long_message(SYSID, 1, M.MAV_CMD_GET_MESSAGE_INTERVAL, 0, 4242,
+                                              0, 0, 0, 0, 0, 0).pack(unsigned))
+    settle(v)
+    got = v.received[start:]
+    addressed: dict[int, int] = {}
+    for m in msgs:
+        if m.get_type() in ("COMMAND_LONG", "COMMAND_INT") and m.target_system in (0, SYSID) \
+                and m.target_component in (0, 1):
+            addressed[m.command] = addressed.get(m.command, 0) + 1
+    acks: dict[int, int] = {}
+    for m in got:
+        if m.get_type() == "COMMAND_ACK":
+            acks[m.command] = acks.get(m.command, 0) + 1
+    out["signed_unanswered"] = {c: k - acks.get(c, 0) for c, k in addressed.items() if acks.get(c, 0) < k}
+    out["signed_replies"] = sum(1 for m in got if m.get_signed())
+    out["unsigned_ignored"] = not any(m.get_type() == "MESSAGE_INTERVAL" and m.message_id == 4242 for m in got)
+    v.conn.mav.signing.allow_unsigned_callback = lambda mav, msgid: True  # its answer is unsigned
+    v.conn.mav.setup_signing_send(SYSID, 1, [0] * 32, 0)
+    out["signing_off"] = v.wait("STATUSTEXT", 10.0, lambda m: "Signing disabled" in m.text) is not None
+    v.conn.disable_signing()
+    return out
+
+
+def run_fuzz(log_path, seed: int, variants: int, raw_variants: int, extra_args: tuple = (),
+             signed: bool = True) -> dict:
     rnd = random.Random(seed)
     v = Vehicle(log_path, "--seed", str(seed), *extra_args)
     report: dict = {}
@@ -381,6 +425,8 @@ def run_fuzz(log_path, seed: int, variants: int, raw_variants: int, extra_args: 
             if m.get_type() == "COMMAND_ACK":
                 acks[m.command] = acks.get(m.command, 0) + 1
         report["unanswered"] = {c: n - acks.get(c, 0) for c, n in addressed.items() if acks.get(c, 0) < n}
+        if signed:
+            report.update(signed_phase(v, rnd, cmds))
         # the vehicle still serves everything
         hb = v.wait("HEARTBEAT", 30.0)
         report["heartbeat"] = hb is not None
@@ -413,6 +459,10 @@ def check(report: dict) -> None:
     # DO_FENCE_ENABLE p1 = 0 is a legitimate FENCE_ENABLE = 0 (its default); nothing else may move
     assert set(report["params_changed"]) <= {"FENCE_ENABLE"}, report["params_changed"]
     assert report["mission"] is True, report["mission"]
+    if "signing_on" in report:
+        assert report["signing_on"] and report["signing_off"], report
+        assert report["signed_unanswered"] == {}, report["signed_unanswered"]
+        assert report["signed_replies"] > 100 and report["unsigned_ignored"], report
 
 
 @pytest.mark.slow  # a vehicle subprocess (~20 s here with a warm numba cache)
