@@ -598,7 +598,17 @@ class Autopilot:
                 self._home_fallback = (nav.lat_deg, nav.lon_deg, nav.alt_msl_m)
         mode = self.mode
         if not nav.converged or self.frame is None:
+            if self._had_estimate:
+                self._had_estimate = False
+                self._event("Navigation estimate lost: gliding, brakes and motor off"
+                            + ("" if mode is MANUAL else f" ({mode.name} resumes when it is back)"),
+                            M.MAV_SEVERITY_CRITICAL)
             return _MANUAL if mode is MANUAL else None
+        if not self._had_estimate:
+            self._had_estimate = True
+            if self._estimate_seen:
+                self._event("Navigation estimate back", M.MAV_SEVERITY_NOTICE)
+            self._estimate_seen = True
         pos = self._pos(nav)
         if t >= self._next_check:
             self._next_check = t + CHECK_EVERY_S
@@ -639,6 +649,8 @@ class Autopilot:
         return sp
 
     _rtl_reported = True
+    _had_estimate = False
+    _estimate_seen = False
 
     def _glide(self) -> ActuatorCommand:
         """No estimate or landed: brakes off, motor off."""

@@ -330,3 +330,16 @@ def test_land_mode_glides_down_into_the_wind_and_reports_the_touchdown():
     assert td["distance_m"] < 30.0, td
     assert any(t.startswith("Landed ") and "from the target" in t for t in rig.proc.texts())
     assert not rig.ap.armed
+
+
+def test_losing_the_estimate_glides_and_says_so():
+    rig = Rig()
+    rig.run(5.0)
+    assert rig.cmd.throttle == 0.5
+    rig.ap.estimator.converged = False
+    rig.run(1.0)
+    assert (rig.cmd.brake_left, rig.cmd.brake_right, rig.cmd.throttle) == (0.0, 0.0, 0.0)
+    assert any(t.startswith("Navigation estimate lost") for t in rig.proc.texts())
+    rig.ap.estimator.converged = True
+    rig.run(1.0)
+    assert rig.cmd.throttle == 0.5 and "Navigation estimate back" in rig.proc.texts()
