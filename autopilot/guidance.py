@@ -213,6 +213,12 @@ class Guidance:
     def _finish(self, course, ff, alt_sp, speed, throttle, va, wn, we) -> Setpoint:
         st = self.status
         heading, ok = course_to_heading(course, va, wn, we, self.p.wind_min_gs_m_s)
+        if ff and ok:
+            # a course rate is a different heading rate in wind (the crab changes round a circle):
+            # scale the feed-forward by d(heading)/d(course)
+            h2, ok2 = course_to_heading(course + 0.01, va, wn, we, self.p.wind_min_gs_m_s)
+            if ok2:
+                ff *= max(0.2, min(3.0, wrap_pi(h2 - heading) / 0.01))
         w = math.hypot(wn, we)
         if not ok:
             self.wind_warning = (f"Wind {w:.1f} m/s at airspeed {va:.1f} m/s: cannot make good the "
