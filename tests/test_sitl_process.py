@@ -55,6 +55,14 @@ def _collect_sim(v, sim_s, types, timeout=WAIT_S):
     return out, span
 
 
+def _median_interval(msgs):
+    """The median interval (simulated s) between consecutive stamps of ``msgs``."""
+    t = sorted(_boot_s(m) for m in msgs)
+    d = sorted(b - a for a, b in zip(t, t[1:]))
+    assert d, msgs
+    return d[len(d) // 2]
+
+
 def _answer_latency_sim(v, send, ack_cond):
     """Send a request with ``send()``; return (the COMMAND_ACK satisfying ack_cond, simulated
     seconds between the vehicle's latest stamp before sending and its first stamp after the ACK).
@@ -101,23 +109,28 @@ def test_heartbeat_type_rate_and_identity():
 def test_telemetry_set_at_rates_and_interval_control():
     with SitlVehicle("--speedup", "10", sim="fake") as v:
         assert v.wait_heartbeat()
-        v.mav.param_set_send(1, 1, b"SIM_WIND_SPD", float("nan"), 9)  # refused: a STATUSTEXT says why
-        msgs = v.collect(2.0)  # ~20 s simulated
-        by = {}
-        for m in msgs:
-            by.setdefault(m.get_type(), []).append(m)
         expected = ["HEARTBEAT", "ATTITUDE", "ATTITUDE_QUATERNION", "HIGHRES_IMU", "GLOBAL_POSITION_INT",
                     "GPS_RAW_INT", "VFR_HUD", "SYS_STATUS", "EXTENDED_SYS_STATE", "HOME_POSITION",
                     "SYSTEM_TIME", "BATTERY_STATUS", "SERVO_OUTPUT_RAW", "RC_CHANNELS",
-                    "HIL_STATE_QUATERNION", "STATUSTEXT"]
+                    "HIL_STATE_QUATERNION"]
+        msgs, span_s = _collect_sim(v, 20.0, expected)  # 20 s simulated (~2 s wall at x10)
+        assert span_s >= 20.0, span_s
+        by = {}
+        for m in msgs:
+            by.setdefault(m.get_type(), []).append(m)
         missing = [t for t in expected if t not in by]
         assert not missing, (missing, sorted(by))
+        # rates in simulated time, from the stamps: the median interval, which a datagram the
+        # client's socket dropped on a loaded machine does not change (a count would)
+        assert 8 <= 1.0 / _median_interval(by["ATTITUDE"]) <= 12  # 10 Hz default
         att = by["ATTITUDE"]
-        span_s = (att[-1].time_boot_ms - att[0].time_boot_ms) / 1000.0
-        rate = (len(att) - 1) / span_s
-        assert 8 <= rate <= 12, rate  # 10 Hz default, simulated time
-        hb = by["HEARTBEAT"]
-        assert 0.5 <= len(hb) / span_s <= 1.5
+        stamped = [i for i, m in enumerate(msgs) if m.get_type() == "ATTITUDE"]
+        n_hb = sum(m.get_type() == "HEARTBEAT" for m in msgs[stamped[0]:stamped[-1]])
+        span_att = (att[-1].time_boot_ms - att[0].time_boot_ms) / 1000.0
+        assert n_hb <= span_att + 1 and n_hb >= 0.5 * span_att, (n_hb, span_att)  # 1 Hz
+        # a refused PARAM_SET: a STATUSTEXT says why
+        v.mav.param_set_send(1, 1, b"SIM_WIND_SPD", float("nan"), 9)
+        assert v.recv("STATUSTEXT", WAIT_S, cond=lambda m: "SIM_WIND_SPD" in m.text) is not None
         g = by["GPS_RAW_INT"][-1]
         assert g.fix_type >= 3 and g.lat != 0 and g.satellites_visible > 0
         gp = by["GLOBAL_POSITION_INT"][-1]
@@ -134,10 +147,9 @@ def test_telemetry_set_at_rates_and_interval_control():
         ack = v.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_VFR_HUD, -1)
         assert ack.result == M.MAV_RESULT_ACCEPTED
         v.collect(0.3)
-        msgs = v.collect(1.0, ["ATTITUDE", "VFR_HUD"])
+        msgs, _ = _collect_sim(v, 10.0, ["ATTITUDE", "VFR_HUD"])
         att = [m for m in msgs if m.get_type() == "ATTITUDE"]
-        span_s = (att[-1].time_boot_ms - att[0].time_boot_ms) / 1000.0
-        assert 40 <= (len(att) - 1) / span_s <= 60
+        assert 40 <= 1.0 / _median_interval(att) <= 60
         assert not [m for m in msgs if m.get_type() == "VFR_HUD"]
 
 
