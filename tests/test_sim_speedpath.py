@@ -185,6 +185,10 @@ class RefSimulation:
         X[IN + 2] -= start_agl_m
         self.X, self.u = X, trim.u.copy()
         self.env = self.model.env(self.home[2] + start_agl_m)
+        # start in the air mass: canopy velocity = trim (air-relative) + the wind at the vehicle
+        w = self.wind.value_at(0.0, max(0.0, -X[IN + 2]))
+        X[0:3] = trim.X[0:3] + C_bn(X[10], X[11], X[12]) @ w
+        self.env[1:4] = w
         self.airspeed = trim.airspeed_m_s
         self.wind_key = None
         self.status, self.code, self.touchdown = "flying", 0, None
@@ -299,7 +303,10 @@ SCENARIOS = {
     "dryden_unsmoothed": (lambda: {"wind": WindField(0.0, 0.0, 0.8, seed=11)}, {}),
     "domain_failure": (lambda: {}, {
         2000: lambda s: _set(s.wind, vertical_m_s=25.0)}),
-    "crosswind_failure": (lambda: {"wind": WindField(5.0, 270.0, seed=0, smoothing_length_m=_chord())}, {}),
+    # a sharp-edged 5 m/s side wind step after the first step (a wind at start is the air mass the
+    # vehicle starts in, so it no longer upsets it): leaves the domain (docs/wind-step.md)
+    "crosswind_failure": (lambda: {"wind": WindField(0.0, 270.0, seed=0, smoothing_length_m=_chord())}, {
+        1: lambda s: _set(s.wind, speed_m_s=5.0)}),
     "touchdown": (lambda: {"start_agl_m": 20.0}, {
         0: lambda s: s.actuators.command(0.1, 0.2, 0.3)}),
 }

@@ -17,6 +17,12 @@ import numpy as np
 # Wind
 
 FT = 0.3048  #: metres per foot
+#: Default blend time of a steady-wind change made through a parameter (SIM_WIND_RAMP), s.  A
+#: sharp-edged 6 m/s step across the flight path takes the model out of its domain within 5-7 s
+#: (docs/wind-step.md); blended in over 15 s, more than twice the period of the slowest
+#: oscillation (canopy pitching, 6.4 s) and eight time constants of the slowest aperiodic mode
+#: (1.8 s), the vehicle follows the air mass quasi-statically.
+WIND_RAMP_S = 15.0
 _SQRT3 = math.sqrt(3.0)
 
 
@@ -104,7 +110,19 @@ class WindField:
           m/s (0.1 * W_20); see :func:`dryden_intensities`.
 
         All four are plain attributes, read at every :meth:`sample`, so a
-        change takes effect at once.
+        change takes effect at once: a sharp-edged step.  :meth:`change_steady`
+        changes the steady part smoothly instead, blending from the wind
+        of the moment to the new one over a given time (what the
+        ``SIM_WIND_*`` parameters use, over ``SIM_WIND_RAMP`` seconds).
+
+    Ramp
+        The difference d = (wind before) - (wind after) of a
+        :meth:`change_steady` decays as d (1 + cos(pi x / T)) / 2 over the ramp
+        time T (x the time since the change): the wind and its rate are
+        continuous, the rate peaks at pi |d| / (2 T).  The blend is of the
+        NED vectors, so a change of direction alone passes inside the circle
+        (a reversal passes through calm).  A direct attribute change during
+        a ramp still steps; the remaining part of the ramp decays on top.
 
     Turbulence
         MIL-F-8785C Dryden forms, frozen turbulence convected past the
@@ -167,6 +185,7 @@ class WindField:
         self._xv = [0.5 * float(n[1]), 0.5 * float(n[2])]  # P = I/4
         self._xw = [0.5 * float(n[3]), 0.5 * float(n[4])]
         self._gusts: list[_Gust] = []
+        self._ramp: tuple[float, float, np.ndarray] | None = None  # (t0, T, d) of change_steady
         self.smoothing_length_m = float(smoothing_length_m)
         self._smooth = None  # smoothed unit-free turbulence (NED, at sigma = 1 scale)
         self.turbulence_ned = np.zeros(3)  #: turbulence part of the last sample, NED m/s
@@ -180,10 +199,55 @@ class WindField:
             [-self.speed_m_s * math.cos(a), -self.speed_m_s * math.sin(a), -self.vertical_m_s]
         )
 
+    def _steady(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Steady wind (with what is left of a ramp) and its rate at time t, NED."""
+        w = self.steady_ned()
+        r = self._ramp
+        if r is None or t >= r[0] + r[1]:
+            return w, np.zeros(3)
+        t0, dur, d = r
+        x = max(t - t0, 0.0)
+        a = math.pi / dur
+        return w + (0.5 * (1.0 + math.cos(a * x))) * d, (-0.5 * a * math.sin(a * x)) * d
+
+    def change_steady(self, t_s: float, ramp_s: float, speed_m_s: float | None = None,
+                      from_deg: float | None = None, vertical_m_s: float | None = None) -> None:
+        """Change the steady wind (the arguments given) at time ``t_s``, blended in over ``ramp_s``
+        seconds from the wind of that moment (0: at once, a sharp-edged step).  See "Ramp"."""
+        if not (math.isfinite(t_s) and math.isfinite(ramp_s) and ramp_s >= 0.0):
+            raise ValueError(f"change time and ramp must be finite, ramp >= 0: {t_s}, {ramp_s}")
+        before, _ = self._steady(t_s)
+        if speed_m_s is not None:
+            self.speed_m_s = float(speed_m_s)
+        if from_deg is not None:
+            self.from_deg = float(from_deg)
+        if vertical_m_s is not None:
+            self.vertical_m_s = float(vertical_m_s)
+        d = before - self.steady_ned()
+        self._ramp = (float(t_s), float(ramp_s), d) if ramp_s > 0.0 and np.any(d != 0.0) else None
+
+    @property
+    def ramping(self) -> bool:
+        """True while a :meth:`change_steady` blend is in progress."""
+        return self._ramp is not None
+
     @property
     def is_steady(self) -> bool:
-        """True when the field is its steady part alone (no turbulence, no gust scheduled)."""
-        return self.turbulence_sigma_m_s == 0.0 and not self._gusts
+        """True when the field is its steady part alone (no turbulence, no gust scheduled, no ramp
+        in progress)."""
+        return self.turbulence_sigma_m_s == 0.0 and not self._gusts and self._ramp is None
+
+    def value_at(self, t_s: float, alt_agl_m: float) -> np.ndarray:
+        """The wind at ``t_s`` as the field stands, NED m/s, without advancing the turbulence or
+        changing any state (the starting air mass of a simulation)."""
+        w, _ = self._steady(t_s)
+        if self.smoothing_length_m > 0.0 and self._smooth is not None:
+            w = w + self._smooth
+        else:
+            w = w + self._turbulence_ned(alt_agl_m)
+        for g in self._gusts:
+            w = w + g.value_rate(t_s)[0] * g.amp
+        return w
 
     # -- gusts ---------------------------------------------------------------
     def add_gust(self, t_start_s: float, duration_s: float, amplitude_ned, ramp: bool = False) -> None:
@@ -310,4 +374,9 @@ class WindField:
             turb = self._turbulence_ned(alt_agl_m)
         self.turbulence_ned = turb
         self.gust_ned = gust
-        return self.steady_ned() + turb + gust, rate
+        steady, srate = self._steady(t_s)
+        if self._ramp is not None and t_s >= self._ramp[0] + self._ramp[1]:
+            self._ramp = None
+        elif self._ramp is not None:
+            rate = rate + srate
+        return steady + turb + gust, rate

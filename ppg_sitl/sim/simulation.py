@@ -33,7 +33,8 @@ import numpy as np
 from ppg_sitl.analysis.trim import trim_glide
 from ppg_sitl.config.defaults import DEFAULT_HOME
 from ppg_sitl.config.vehicle import Vehicle
-from ppg_sitl.model.dynamics import IN, IPSI
+from ppg_sitl.model.dynamics import IN, IPHI, IPSI, ITHE
+from ppg_sitl.model.frames import C_bn
 from ppg_sitl.model.model import Model
 from ppg_sitl.model.packing import L_C, L_P
 from ppg_sitl.model.payload import payload_kinematics
@@ -83,6 +84,13 @@ class Simulation:
     start_agl_m : initial height of the payload above the ground, m.
     seed : seeds the sensor noise and the turbulence.
     wind : a :class:`~ppg_sitl.sim.atmosphere.WindField` (default: calm).
+
+    The vehicle starts trimmed relative to the air: its canopy velocity is the
+    still-air glide trim plus the wind at the vehicle (steady, turbulence and
+    gusts as the field stands at t = 0), so its ground velocity is trim +
+    wind.  A wind set after construction but before the first :meth:`step`
+    (e.g. a ``--param SIM_WIND_SPD=...`` at start) is taken into account the
+    same way at that first step.
     """
 
     def __init__(self, vehicle: Vehicle, home=DEFAULT_HOME, start_agl_m: float = 150.0, seed: int = 0,
@@ -140,6 +148,14 @@ class Simulation:
         self.status = "flying"
         self.status_text = "flying"
         self.touchdown: dict | None = None
+        self._place_in_air_mass()
+
+    def _place_in_air_mass(self) -> None:
+        """Canopy velocity = trim (air-relative) + the wind at the vehicle now, in Sigma_c."""
+        X = self.X
+        w = self.wind.value_at(self.t, max(0.0, -X.item(IN + 2)))
+        X[0:3] = self.trim.X[0:3] + C_bn(X.item(IPHI), X.item(ITHE), X.item(IPSI)) @ w
+        self.env[1:4] = w
 
     @property
     def _airspeed(self) -> float:
@@ -160,6 +176,8 @@ class Simulation:
             self.t += self.dt
             self.steps += 1
             return
+        if self.steps == 0:
+            self._place_in_air_mass()  # a wind set since construction: start in that air mass
         wf = self.wind
         if not (wf.is_steady and (wf.speed_m_s, wf.from_deg, wf.vertical_m_s) == self._wind_key):
             self._sample_wind()

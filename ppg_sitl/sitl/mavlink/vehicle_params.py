@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import math
 
+from ppg_sitl.sim.atmosphere import WIND_RAMP_S
 from ppg_sitl.sitl.mavlink.inputs import N_RC, N_SERVO
 from ppg_sitl.sitl.mavlink.param_protocol import ParamDef
 
@@ -47,11 +48,20 @@ def build_param_defs(p) -> list[ParamDef]:
         add(name, default, 0, 1, doc, lambda x: apply(bool(x)), integer=True)
 
     # -- world ----------------------------------------------------------------
-    add("SIM_WIND_SPD", wind.speed_m_s, 0, 40, "steady wind speed", lambda x: setattr(wind, "speed_m_s", x), "m/s")
-    add("SIM_WIND_DIR", wind.from_deg, 0, 360, "direction the wind blows from",
-        lambda x: setattr(wind, "from_deg", x), "deg")
+    def steady(attr):
+        """A steady-wind change: ramped in over SIM_WIND_RAMP in flight; before the first step
+        (start parameters) at once, and the simulation then starts in that air mass."""
+        def apply(x):
+            ramp = p.params.get("SIM_WIND_RAMP", WIND_RAMP_S) if sim.t > 0.0 else 0.0
+            wind.change_steady(sim.t, ramp, **{attr: x})
+        return apply
+
+    add("SIM_WIND_SPD", wind.speed_m_s, 0, 40, "steady wind speed", steady("speed_m_s"), "m/s")
+    add("SIM_WIND_DIR", wind.from_deg, 0, 360, "direction the wind blows from", steady("from_deg"), "deg")
     add("SIM_WIND_VERT", wind.vertical_m_s, -10, 10, "steady vertical wind, up positive",
-        lambda x: setattr(wind, "vertical_m_s", x), "m/s")
+        steady("vertical_m_s"), "m/s")
+    add("SIM_WIND_RAMP", WIND_RAMP_S, 0, 600,
+        "time over which a SIM_WIND_SPD/DIR/VERT change blends in (0: a sharp-edged step)", None, "s")
     add("SIM_WIND_TURB", wind.turbulence_sigma_m_s, 0, 10, "Dryden turbulence sigma",
         lambda x: setattr(wind, "turbulence_sigma_m_s", x), "m/s")
     add("SIM_GUST_SPD", 5.0, 0, 30, "gust peak speed (for SIM_GUST_START)", None, "m/s")
