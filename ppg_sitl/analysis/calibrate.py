@@ -3,7 +3,7 @@
 The paper does not print its aerodynamic derivatives, inertias, l_c, l_p,
 b_p, k, c, k_m, c_m or apparent mass.  This module fits them:
 
-1. ``l_c`` and ``l_p`` follow from the printed T (see paper-notes): they are
+1. ``l_c`` and ``l_p`` follow from the printed T (see docs/paper-notes.md): they are
    fixed, not fitted.
 2. The trim is imposed exactly at :data:`ppg_sitl.analysis.paper.TRIM_STATE`: for any
    candidate set of the other parameters, the four non-trivial trim equations
