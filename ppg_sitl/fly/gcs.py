@@ -78,9 +78,12 @@ class GcsLink:
                                                   M.MAV_STATE_ACTIVE, 3))
 
     def pump(self, timeout: float = 0.05, limit: int = 5000) -> int:
-        """Receive what has arrived (waiting up to ``timeout`` for the first datagram)."""
+        """Receive what has arrived (waiting up to ``timeout`` for the first datagram; 0: none)."""
         sock = self.sock
-        sock.settimeout(timeout)
+        if timeout > 0:
+            sock.settimeout(timeout)
+        else:
+            sock.setblocking(False)
         n = 0
         try:
             data, addr = sock.recvfrom(65536)

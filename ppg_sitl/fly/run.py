@@ -37,6 +37,7 @@ from ppg_sitl.fly.report import Report, build_report
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M
 
 PX4_MAIN_MANUAL, PX4_MAIN_AUTO, PX4_AUTO_MISSION = 1, 4, 4
+POLL_S = 0.02  #: the flight loop's period (wall); the socket buffer holds seconds of telemetry
 ARM_WAIT_S = 120.0  #: simulated seconds of refused arming before flying on disarmed
 STARTUP_WALL_S = 180.0  #: a cold compiled-kernel cache takes ~25-60 s to the first packet on a loaded machine
 EARTH_R = 6378137.0
@@ -335,8 +336,11 @@ def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_lim
     next_say = 0.0
     done_t = None
     while True:
+        # a short sleep, then everything that arrived: at --speedup max thousands of datagrams a
+        # second come in, and waking for each one costs the client more than the decoding
+        time.sleep(POLL_S)
         now = time.monotonic()
-        link.pump(0.05)
+        link.pump(0)
         link.heartbeat(now)
         if now >= next_say:
             next_say = now + 0.5
