@@ -234,8 +234,8 @@ class Autopilot:
             if len(items) <= first:
                 self._event("AUTO refused: no mission uploaded", M.MAV_SEVERITY_WARNING)
                 return False
-        if mode == GUIDED and self._guided is None:
-            pass  # a loiter where it is, until a target comes
+        if self.mode is GUIDED and mode is not GUIDED:
+            self._guided = None  # GUIDED entered again without a target: a loiter where it is
         if mode != AUTO and self.mode == AUTO and self.runner is not None and not self.mission_complete:
             self._mission_state(M.MISSION_STATE_PAUSED, 2)
         if mode != self.mode or mode in (LOITER, LAND):
@@ -306,11 +306,11 @@ class Autopilot:
         ev = MissionEvents(current=self._on_current, reached=self._on_reached,
                            text=lambda t, s: self._event(t, s), speed=self._set_speed,
                            complete=self._on_complete)
+        finished = getattr(store, "mission_state", 0) == M.MISSION_STATE_COMPLETE
         self.runner = MissionRunner(items, self.frame, self.home, self._param, ev)
         self.mission_complete = False
         self._mission_state(M.MISSION_STATE_ACTIVE, 1)
         start = seq
-        finished = getattr(store, "mission_state", 0) == M.MISSION_STATE_COMPLETE
         if start is None and store is not None and store.current > self.runner.first and not finished:
             start = store.current  # resume where it was (a finished mission starts again)
         self.runner.start(start, pos, nav.alt_msl_m)

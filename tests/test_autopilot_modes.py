@@ -205,6 +205,11 @@ def test_auto_flies_the_box_and_reports_progress():
     assert rig.proc.missions.current == 0 and rig.proc.missions.mission_state == M.MISSION_STATE_ACTIVE
     assert rig.run(300.0, until=lambda: len(rig.reached()) > n_reached)
     assert rig.reached()[n_reached] == 0
+    assert rig.run(900.0, until=lambda: rig.ap.mission_complete)
+    rig.proc.modes.request(LOITER)
+    rig.proc.modes.request(AUTO)
+    rig.run(0.2)
+    assert rig.proc.missions.current == 0  # AUTO after a finished mission: from the start again
 
 
 def test_unsupported_items_are_refused_at_upload():
@@ -245,6 +250,10 @@ def test_guided_reposition_and_position_target():
     assert rig.ap.target.alt_msl_m == HOME[2] + 90.0
     assert (rig.ap.target.n, rig.ap.target.e) == pytest.approx((200.0, 200.0), abs=0.05)
     assert rig.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, 0, 0, 0, 0) == M.MAV_RESULT_DENIED  # no position
+    rig.proc.modes.request(LOITER)
+    rig.proc.modes.request(GUIDED)  # no target given: a loiter where it is, not the old point
+    rig.run(0.2)
+    assert abs(rig.dist_from(rig.ap.target.n, rig.ap.target.e) - 80.0) < 1.0
 
 
 def test_change_speed_limits_and_reset():
