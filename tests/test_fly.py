@@ -338,3 +338,23 @@ def test_report_cross_track_and_loiter_on_a_known_track():
     assert lo["radius_error_max_pct"] < 0.5
     rep = _synthetic_flight(offset_m=3.0, loiter_r=70.0)
     assert rep.loiter[0]["radius_error_max_pct"] == pytest.approx(100 * 10.0 / 60.0, rel=1e-2)
+
+
+@needs_autopilot
+@pytest.mark.slow
+def test_readme_fixture_example(tmp_path):
+    """The example of docs/fly.md (and the README) as a user's test file, run by pytest."""
+    (tmp_path / "test_user.py").write_text(textwrap.dedent(f"""
+        from ppg_sitl.testing.fixture import ppg_vehicle, ppg_vehicle_factory  # noqa: F401
+
+        def test_box_reaches_its_loiter(ppg_vehicle):
+            v = ppg_vehicle
+            assert v.upload_mission({str(MISSIONS / 'box.plan')!r}) == 0
+            assert v.arm().result == 0 and v.set_mode("AUTO").result == 0
+            m = v.wait("MISSION_ITEM_REACHED", timeout=600, cond=lambda m: m.seq == 4)
+            assert m is not None
+    """))
+    r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--rootdir",
+                        str(tmp_path), str(tmp_path / "test_user.py")], capture_output=True, text=True,
+                       timeout=900, cwd=tmp_path)
+    assert r.returncode == 0 and "1 passed" in r.stdout, r.stdout[-3000:]
