@@ -374,7 +374,9 @@ class Autopilot:
             if pt is None:
                 return self._mode_result(LOITER)
             n, e, alt = pt
-            self.mode = LOITER
+            res = self._mode_result(LOITER)
+            if res != M.MAV_RESULT_ACCEPTED:
+                return res
             self._need_target = False
             self.target = Target("loiter", n, e, alt, None, radius, -1 if (math.isfinite(r) and r < 0) else 1,
                                  self.values["WP_RADIUS"])

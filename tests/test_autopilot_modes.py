@@ -352,3 +352,15 @@ def test_losing_the_estimate_glides_and_says_so():
     rig.ap.estimator.converged = True
     rig.run(1.0)
     assert rig.cmd.throttle == 0.5 and "Navigation estimate back" in rig.proc.texts()
+
+
+def test_loiter_unlim_command_circles_the_given_point():
+    rig = Rig()
+    rig.run(0.2)
+    lat, lon = rig.latlon(300.0, -200.0)
+    assert rig.command(M.MAV_CMD_NAV_LOITER_UNLIM, 0, 0, -50, 0, lat, lon, 120) == M.MAV_RESULT_ACCEPTED
+    tg = rig.ap.target
+    assert rig.ap.mode is LOITER and tg.direction == -1 and tg.radius_m == 50.0
+    assert tg.alt_msl_m == HOME[2] + 120.0
+    rig.run(300.0)
+    assert abs(rig.dist_from(300.0, -200.0) - 50.0) < 5.0
