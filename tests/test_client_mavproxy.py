@@ -272,6 +272,8 @@ def test_param_set_echoed_and_takes_effect(rig):
     mp, api, _ = rig
     assert mp.wait(r"Received \d+ parameters", 30), _why(mp)
     assert api.wait("GLOBAL_POSITION_INT", 5)
+    ramp_pv = api.get_param("SIM_WIND_RAMP")  # a wind change in flight blends in over this long
+    ramp = 0.0 if ramp_pv is None else float(ramp_pv.param_value)
     s_before = api.sim_s
     assert api.wait_sim(s_before + 1.5)  # 1.5 s simulated of still air
     mark = mp.send("param set SIM_WIND_SPD 5")
@@ -285,21 +287,22 @@ def test_param_set_echoed_and_takes_effect(rig):
     assert mp.wait(r"SIM_WIND_SPD = 5\.0+$", 10, mark), _why(mp, mark)
     pv = api.get_param("SIM_WIND_SPD")
     assert pv is not None and pv.param_value == pytest.approx(5.0)
-    # 5 m/s from the north (SIM_WIND_DIR 0) on a vehicle gliding north (home heading 0): at once
-    # airspeed - groundspeed = 5 m/s of headwind, and the ground velocity falls (by 5 m/s once the
-    # glide has settled, ~10 s): windows in simulated time
-    assert api.wait_sim(s_set + 5.0)
+    # 5 m/s from the north (SIM_WIND_DIR 0) on a vehicle gliding north (home heading 0): once
+    # ramped in (SIM_WIND_RAMP), airspeed - groundspeed = 5 m/s of headwind, and the ground
+    # velocity falls (by 5 m/s once the glide has settled): windows in simulated time
+    s_on = s_set + ramp
+    assert api.wait_sim(s_on + 5.0, WAIT_S + 2 * ramp)
 
     def mean(xs):
         assert len(xs) > 3
         return sum(xs) / len(xs)
 
-    hud0, hud1 = api.history("VFR_HUD", s_before, s_set - 0.1), api.history("VFR_HUD", s_set + 1.0)
+    hud0, hud1 = api.history("VFR_HUD", s_before, s_set - 0.1), api.history("VFR_HUD", s_on + 1.0)
     assert all(abs((h.heading + 180) % 360 - 180) < 30 for h in hud0 + hud1), [h.heading for h in hud1]
     head0 = mean([h.airspeed - h.groundspeed for h in hud0])
     head1 = mean([h.airspeed - h.groundspeed for h in hud1])
     assert abs(head0) < 1.0 and 3.5 < head1 < 6.5, (head0, head1)
-    dv = (mean([m.vx / 100 for m in api.history("GLOBAL_POSITION_INT", s_set + 3.0)])
+    dv = (mean([m.vx / 100 for m in api.history("GLOBAL_POSITION_INT", s_on + 3.0)])
           - mean([m.vx / 100 for m in api.history("GLOBAL_POSITION_INT", s_before, s_set - 0.1)]))
     assert -7.0 < dv < -2.0, dv
     # a refused value: MAVProxy retries, gets the old value back and says so; the vehicle tells why
