@@ -148,3 +148,77 @@ def test_schedule_grid():
     assert s.n_draw == 20 and s.n_imu == 5  # drawn at every tick, computed when wanted
     assert sch.latest_imu(lambda: "now") == "now"  # the last tick (k=38) was not wanted: now
     assert s.n_imu == 6 and sch.latest_imu(lambda: "later") == "now"
+
+
+class _FileRecorder(Recorder):
+    """Recorder that writes what it saw to $PPG_SITL_TEST_RECORD when the process closes."""
+
+    def __init__(self, process):
+        super().__init__(process)
+        import atexit
+
+        atexit.register(self._dump)
+
+    def _dump(self):
+        import json
+        import os
+
+        with open(os.environ["PPG_SITL_TEST_RECORD"], "w") as f:
+            json.dump({"imu": self.imu, "gps": self.gps}, f)
+
+
+def recording_autopilot(process):
+    """``--autopilot tests.test_sensor_schedule:recording_autopilot``."""
+    return _FileRecorder(process)
+
+
+def _run_subprocess(tmp_path, name, imu_hz):
+    import json
+    import os
+    import subprocess
+    import time
+
+    from pymavlink import mavutil
+
+    from ppg_sitl.testing.sitl_vehicle import free_udp_port
+
+    port = free_udp_port()
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
+    rec = tmp_path / f"{name}.json"
+    env = dict(os.environ, PPG_SITL_TEST_RECORD=str(rec))
+    proc = subprocess.Popen([sys.executable, "-m", "ppg_sitl.cli", "run", "--gcs-port", str(port), "--api-port",
+                             "0", "--no-tlog", "--sim", FAKE, "--seed", "9", "--duration", "6",
+                             "--autopilot", "tests.test_sensor_schedule:recording_autopilot"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=60)
+        assert hb is not None
+        deadline = time.monotonic() + 10
+        acked = None
+        while acked is None and time.monotonic() < deadline:  # the GCS asks for its rate
+            conn.mav.command_long_send(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, M.MAVLINK_MSG_ID_HIGHRES_IMU,
+                                       1e6 / imu_hz, 0, 0, 0, 0, 0)
+            acked = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.0)
+        assert acked is not None and acked.result == M.MAV_RESULT_ACCEPTED
+        n = 0
+        while time.monotonic() < deadline and n < 3:
+            n += conn.recv_match(type="HIGHRES_IMU", blocking=True, timeout=1.0) is not None
+        assert n == 3
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        conn.close()
+    assert proc.returncode == 0, out
+    return json.loads(rec.read_text())
+
+
+@pytest.mark.slow
+def test_subprocess_autopilot_samples_do_not_depend_on_the_gcs(tmp_path):
+    """End to end: ``ppg-sitl run --autopilot MODULE:FACTORY`` with a GCS asking HIGHRES_IMU at
+    1 Hz, then at 200 Hz: the slot's samples are the same."""
+    a = _run_subprocess(tmp_path, "slow", 1.0)
+    b = _run_subprocess(tmp_path, "fast", 200.0)
+    assert len(a["imu"]) == len(b["imu"]) == 300
+    assert a == b
