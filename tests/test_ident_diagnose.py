@@ -46,9 +46,11 @@ def test_hidden_effect_is_found_with_its_parameters(model, name):
         est = d.parameters[p]
         assert est["sigma"] > 0
         assert abs(est["value"] - v) <= Z_MAX * est["sigma"] + 1e-9 * max(abs(v), 1.0), (p, est, v)
-    # the gain is real: the held-out residual shrinks in the effect's signature channels
-    sig = [c for c in fx.get(name).signature if c in d.gain]
-    assert sig and all(d.gain[c]["rms_after"] <= d.gain[c]["rms_before"] for c in sig)
+    # the gain is real: the held-out residual shrinks in the effect's signature channels (those the
+    # effect does not move stay at their noise level, within its sampling scatter)
+    g = [d.gain[c] for c in fx.get(name).signature if c in d.gain]
+    assert g and all(x["rms_after"] <= 1.02 * x["rms_before"] for x in g)
+    assert any(x["rms_after"] < 0.7 * x["rms_before"] for x in g)
 
 
 def test_turbulence_is_found_statistically(model):

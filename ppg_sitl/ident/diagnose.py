@@ -360,8 +360,10 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
         pos = sum(max(g, 0.0) for g in gain_ch.values())
         share = (sum(max(gain_ch[ch], 0.0) for ch in e.signature if ch in gain_ch) / pos) if pos > 0 else 0.0
         nom = e.nominal(model)
-        sig = float(np.max(np.abs(p.x - nom) / np.maximum(p.sigma, 1e-300))) if len(p.x) else 0.0
-        c = Candidate(e.name, e.params, p.x, p.sigma, nom, p.cost, Jh, Jc,
+        sig = float(np.max(np.abs(p.x - nom) / np.maximum(np.sqrt(p.sigma ** 2 + e.resolution(model) ** 2),
+                                                            1e-300))) if len(p.x) else 0.0
+        sg = np.sqrt(p.sigma ** 2 + e.resolution(model) ** 2)
+        c = Candidate(e.name, e.params, p.x, sg, nom, p.cost, Jh, Jc,
                       (J0 - Jh) / infl - len(p.x) * k_ln, sig, share, infl, corr=p.corr, flat=p.flat)
         c.iterations = p.iterations
         c.strong = c.score > SCORE_MIN and c.significance > SIG_MIN and c.signature_share >= SIGNATURE_SHARE

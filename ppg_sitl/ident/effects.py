@@ -71,6 +71,9 @@ class Effect(Protocol):
     def bounds(self, model) -> tuple[np.ndarray, np.ndarray]: ...
     def prior_scale(self, model) -> np.ndarray: ...
     def step(self, model) -> np.ndarray: ...
+    def resolution(self, model) -> np.ndarray: ...
+    def grid(self, model) -> list: ...
+    def visible(self, present) -> bool: ...
     def apply(self, v: Variant, values: np.ndarray) -> None: ...
     def random(self, model, rng) -> dict[str, float]: ...
 
@@ -96,6 +99,12 @@ class _Base:
         n = len(self.params)
         return np.full(n, -np.inf), np.full(n, np.inf)
 
+    def resolution(self, model) -> np.ndarray:
+        """Systematic floor of the stated uncertainty, added in quadrature to the statistical one:
+        what the replay's own approximations (heading and initial-condition anchoring from noisy
+        samples) leave in the estimate."""
+        return np.zeros(len(self.params))
+
     def grid(self, model) -> list:
         """Start points of the global stage (empty: start at the nominal values)."""
         return []
@@ -119,6 +128,10 @@ class Wind(_Base):
 
     def bounds(self, model):
         return np.array([-20.0, -20.0, -3.0]), np.array([20.0, 20.0, 3.0])
+
+    def resolution(self, model):
+        # heading anchored to ~1 mrad at ~10 m/s airspeed, initial velocity to ~0.05 m/s
+        return np.array([0.02, 0.02, 0.01])
 
     def apply(self, v, x):
         v.wind = v.wind + np.asarray(x, float)
