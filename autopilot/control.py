@@ -5,8 +5,13 @@
   delta_e = de* + Ki_u int(u_r - u_c) - Kp_u (u_c - u_p) - Kd_u du_c/dt
 - heading (payload yaw) by the brake difference delta_r = dR - dL (> 0 turns right):
   delta_r = rff * r_r + Ki_p int(psi_r - psi) - Kp_p (psi - psi_p) - Kd_p (r - r_r)
-  where psi and r are low-passed (AP_HDG_RTAU; the rate twice) so that the payload's relative
-  yaw oscillation under the canopy (~5 rad/s, lightly damped) is not fed back.
+  where r_r is the rate of the heading reference psi_r, which turns toward the set point at
+  most at AP_HDG_RMAX, its rate changing at most at AP_HDG_AMAX (plus the set point's own
+  heading_rate_rad_s; a smooth entry does not excite the lightly damped lateral swing), and
+  psi and r are low-passed (AP_HDG_RTAU; the rate twice) so that the payload's relative
+  yaw oscillation under the canopy (~5 rad/s, lightly damped) is not fed back; a roll damper
+  - AP_HDG_KROLL p (payload roll rate, low-passed) adds damping to the lateral swing (~9 s period)
+  that heading and yaw-rate feedback take away.
 
 I-PD: the set point enters through the integrator; the proportional and derivative parts act
 on the measured output, so a set-point step does not kick the actuators.  The proportional
@@ -14,7 +19,8 @@ part's zero h_p (u_p, psi_p) starts at the output's value when the loop engages 
 follows the set point through a first-order lag of AP_REF_TAU seconds, so in a long flight
 (many set points, headings that wrap) it does not pile up offsets for the integrator to carry;
 with AP_REF_TAU = 0 the zero is the set point itself (a PI-D), with a very large AP_REF_TAU
-it stays where the loop engaged (the textbook I-PD the gains were designed for).
+it stays where the loop engaged (the textbook I-PD the gains were designed for).  The heading
+loop's zero is its shaped reference psi_r (below), which moves smoothly already.
 
 Anti-windup: conditional integration, i.e. the integrator stops whenever its actuator is
 saturated in the direction the error would push it further (thrust 0..AP_THR_MAX and the
@@ -23,7 +29,8 @@ clipped to +-AP_HDG_EMAX.
 
 Outputs: thrust demand (N) -> throttle by inverting the motor's thrust curve at the estimated
 airspeed and the ISA density of the estimated altitude; deflections -> commands by the full
-travel AP_BRK_MAXDEF (dL = (de - dr)/2, dR = (de + dr)/2).
+travel AP_BRK_MAXDEF (dL = (de - dr)/2, dR = (de + dr)/2; the difference has priority: when a
+brake would leave its travel both move together, giving up some of the sum).
 """
 
 from __future__ import annotations
@@ -81,6 +88,9 @@ class Controller:
         self._u_prev = None
         self.psi_f = 0.0
         self.r_f1 = self.r_f = 0.0
+        self.p_f = 0.0
+        self.psi_ref = 0.0  #: the heading reference after the turn-rate limit
+        self.psi_ref_rate = 0.0
         self.thrust_N = 0.0
         self.delta_e = 0.0
         self.delta_r = 0.0
@@ -105,6 +115,7 @@ class Controller:
             self.p_alt, self.p_spd, self.p_hdg = h, u, psi
             self._u_prev = u
             self.psi_f, self.r_f1, self.r_f = psi, r, r
+            self.psi_ref = psi
             self._engaged = True
         # heading and yaw rate low-passed (the yaw rate twice): the payload's relative yaw under the
         # canopy (~5 rad/s, lightly damped) is not fed back
@@ -112,13 +123,14 @@ class Controller:
         c = 1.0 if tf <= 0.0 else min(1.0, dt / tf)
         self.r_f1 += c * (r - self.r_f1)
         self.r_f += c * (self.r_f1 - self.r_f)
+        self.p_f += c * (float(nav.omega_p[0]) - self.p_f)
         self.psi_f = wrap_pi(self.psi_f + c * wrap_pi(psi - self.psi_f))
         # the P parts' zeros follow the set points (see the module docstring)
         tau = self.ref_tau_s
         f = 1.0 if tau <= 0.0 else min(1.0, dt / tau)
         self.p_alt += f * (sp.alt_msl_m - self.p_alt)
         self.p_spd += f * (sp.forward_speed_m_s - self.p_spd)
-        self.p_hdg = wrap_pi(self.p_hdg + f * wrap_pi(sp.heading_rad - self.p_hdg))
+        self.p_hdg = self.psi_ref  # the heading reference is already shaped (rate and acceleration limits)
         du = (u - self._u_prev) / dt if dt > 0.0 else 0.0
         self._u_prev = u
 
@@ -141,15 +153,40 @@ class Controller:
         e_u = sp.forward_speed_m_s - u
         self.speed_error_m_s = e_u
         de = g.brake_ff + self.i_spd - g.spd_kp * (u - self.p_spd) - g.spd_kd * du
+        # the heading reference turns toward the set point at most at AP_HDG_RMAX (plus the set
+        # point's own rate); that rate is fed forward
         self.heading_error_rad = wrap_pi(sp.heading_rad - psi)
-        e_p = wrap_pi(sp.heading_rad - self.psi_f)
+        r_sp = sp.heading_rate_rad_s
+        rmax = g.hdg_rate_max
+        # rate that would reach the set point with the acceleration limit (a bang-bang profile)
+        err = wrap_pi(sp.heading_rad - self.psi_ref)
+        amax = g.hdg_acc_max
+        want = math.copysign(min(rmax, math.sqrt(2.0 * amax * abs(err))), err) + r_sp
+        prev = self.psi_ref_rate
+        dmax = amax * dt
+        r_ff = min(max(want, prev - dmax), prev + dmax)
+        if dt > 0.0 and abs(err) < abs(r_ff - r_sp) * dt:  # arrive exactly
+            r_ff = r_sp + err / dt
+        self.psi_ref = wrap_pi(self.psi_ref + r_ff * dt)
+        self.psi_ref_rate = r_ff
+        e_p = wrap_pi(self.psi_ref - self.psi_f)
         e_pc = min(max(e_p, -g.hdg_err_max), g.hdg_err_max)
-        r_ff = sp.heading_rate_rad_s
         dr = (self.heading_rate_ff * r_ff + self.i_hdg - g.hdg_kp * wrap_pi(self.psi_f - self.p_hdg)
-              - g.hdg_kd * (self.r_f - r_ff))
+              - g.hdg_kd * (self.r_f - r_ff) - g.hdg_roll_damper * self.p_f)
         full = g.max_deflection
-        dl_c = min(max(0.5 * (de - dr), 0.0), full)
-        dr_c = min(max(0.5 * (de + dr), 0.0), full)
+        # mixing: the difference (heading) has priority over the sum (speed): a brake that would
+        # go below zero or beyond full travel shifts both, so delta_r survives as long as it fits
+        dl_c, dr_c = 0.5 * (de - dr), 0.5 * (de + dr)
+        lo = min(dl_c, dr_c)
+        if lo < 0.0:
+            dl_c -= lo
+            dr_c -= lo
+        hi = max(dl_c, dr_c)
+        if hi > full:
+            dl_c -= hi - full
+            dr_c -= hi - full
+        dl_c = min(max(dl_c, 0.0), full)
+        dr_c = min(max(dr_c, 0.0), full)
         de_eff, dr_eff = dl_c + dr_c, dr_c - dl_c
         push_u = g.spd_ki * e_u
         if not ((de_eff < de - 1e-9 and push_u > 0.0) or (de_eff > de + 1e-9 and push_u < 0.0)):

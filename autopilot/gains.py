@@ -36,7 +36,8 @@ _PARAM = {
     "hdg_ki": "AP_HDG_KI", "hdg_kp": "AP_HDG_KP", "hdg_kd": "AP_HDG_KD",
     "hdg_err_max": "AP_HDG_EMAX", "static_thrust_N": "AP_THR_STATIC", "zero_thrust_airspeed_m_s": "AP_THR_V0",
     "max_deflection": "AP_BRK_MAXDEF", "thrust_max_N": "AP_THR_MAX", "hdg_rate_tau_s": "AP_HDG_RTAU",
-    "hdg_rate_ff": "AP_HDG_RFF", "ref_tau_s": "AP_REF_TAU",
+    "hdg_rate_ff": "AP_HDG_RFF", "ref_tau_s": "AP_REF_TAU", "hdg_rate_max": "AP_HDG_RMAX",
+    "hdg_acc_max": "AP_HDG_AMAX", "hdg_roll_damper": "AP_HDG_KROLL",
 }
 
 
@@ -53,7 +54,7 @@ class Gains:
     hdg_ki: float  #: deflection / (rad s)
     hdg_kp: float  #: deflection / rad
     hdg_kd: float  #: deflection s / rad
-    hdg_err_max: float = 0.6  #: heading error clip at the integrator, rad
+    hdg_err_max: float = 0.3  #: heading error clip at the integrator, rad
     static_thrust_N: float = 400.0
     zero_thrust_airspeed_m_s: float = 25.0
     max_deflection: float = 0.25
@@ -61,6 +62,9 @@ class Gains:
     hdg_rate_tau_s: float = 0.4  #: low-pass of heading and yaw rate in the heading loop
     hdg_rate_ff: float = 0.5  #: delta_r per rad/s of commanded turn rate (steady-turn trims)
     ref_tau_s: float = 10.0  #: lag of the P parts' zeros behind the set points
+    hdg_rate_max: float = 0.12  #: turn-rate limit of the heading reference, rad/s
+    hdg_acc_max: float = 0.02  #: turn-rate change limit of the heading reference, rad/s^2
+    hdg_roll_damper: float = 0.1  #: brake difference per rad/s of low-passed payload roll rate
     info: dict = field(default_factory=dict, compare=False)  #: design record (trim, poles, costs)
 
     def to_params(self) -> dict[str, float]:
@@ -82,40 +86,46 @@ class Gains:
 @dataclass
 class Weights:
     """Bryson weights: acceptable excursions of outputs and inputs for a unit reference step."""
-    alt_m: float = 0.5
-    speed_m_s: float = 0.5
-    thrust_N: float = 60.0
-    delta_e: float = 0.02
-    heading_rad: float = 0.05
+    alt_m: float = 3.0
+    speed_m_s: float = 1.0
+    thrust_N: float = 20.0
+    delta_e: float = 0.003
+    heading_rad: float = 0.1
     delta_r: float = 0.08
     motor_tau_s: float = 0.3
     brake_tau_s: float = 0.3  #: brake servo (slew-rate limited) and sampling as a first-order lag
+    swing_rate_rad_s: float = 0.05  #: relative pitch / yaw rate of the payload under the canopy
+    swing_rad: float = 0.05  #: relative pitch / yaw angle
+    roll_rate_rad_s: float = 0.05  #: payload roll rate (the lateral swing, ~9 s period, lightly damped)
+    lateral_margin: float = 0.08  #: prescribed degree of stability of the heading loop, 1/s
+    roll_damper: float = 0.3  #: brake difference per rad/s of (low-passed) payload roll rate (AP_HDG_KROLL)
     rate_filter_s: float = 0.4  #: low-pass of the yaw rate in the heading loop's D part (AP_HDG_RTAU)
 
 
-MARGIN = 0.04  #: prescribed degree of stability, 1/s (the relative-yaw mode is lightly damped)
+MARGIN = 0.08  #: prescribed degree of stability, 1/s (the relative-yaw mode is lightly damped)
 
 
-def _lq_cost(A_cl, Q, X0) -> float:
+def _lq_cost(A_cl, Q, X0, margin: float = MARGIN) -> float:
     """LQ cost of the closed loop with a prescribed degree of stability: the cost of
     A_cl + MARGIN I, finite only when every pole lies left of -MARGIN; beyond, a large value
     growing with the distance (so the search can walk back to the stable region)."""
     from scipy.linalg import solve_continuous_lyapunov
 
-    worst = float(np.max(np.linalg.eigvals(A_cl).real)) + MARGIN
+    worst = float(np.max(np.linalg.eigvals(A_cl).real)) + margin
     if worst > -1e-6:
         return 1e9 * (1.0 + 100.0 * worst)
-    As = A_cl + MARGIN * np.eye(A_cl.shape[0])
+    As = A_cl + margin * np.eye(A_cl.shape[0])
     P = solve_continuous_lyapunov(As.T, -Q)
     return float(np.trace(P @ X0))
 
 
-def _servo_design(A, B, C, Cd, q_y, R, x0_gains, signs):
+def _servo_design(A, B, C, Cd, q_y, R, x0_gains, signs, Qx=None, margin: float = MARGIN):
     """Optimal I-PD gains for plant (A, B), outputs y = C x (one per input), derivatives Cd x.
 
     Gain vector g = per loop (ki, kp, kd) (>= 0, times ``signs``); u_i = ki z_i - kp y_i - kd yd_i,
     z_i' = r_i - y_i.  The cost is that of the deviation from the steady state after unit steps
-    of each reference, summed.  Returns (gains (m x 3), cost, closed-loop eigenvalues)."""
+    of each reference, summed (``Qx``: a state weight added, e.g. on the relative swing rates).
+    Returns (gains (m x 3), cost, closed-loop eigenvalues)."""
     from scipy.optimize import minimize
 
     n, m = B.shape
@@ -133,6 +143,8 @@ def _servo_design(A, B, C, Cd, q_y, R, x0_gains, signs):
         Kfull = np.hstack([-Kx, Ki])
         Q = np.zeros((n + m, n + m))
         Q[:n, :n] = C.T @ np.diag(q_y) @ C
+        if Qx is not None:
+            Q[:n, :n] += Qx
         Q += Kfull.T @ R @ Kfull
         # initial deviation from the steady state for each unit step
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -146,7 +158,7 @@ def _servo_design(A, B, C, Cd, q_y, R, x0_gains, signs):
         A_cl, Q, X0, _ = closed(g)
         if X0 is None:
             return 1e12
-        c = _lq_cost(A_cl, Q, X0)
+        c = _lq_cost(A_cl, Q, X0, margin)
         return c if math.isfinite(c) else 1e15
 
     g0 = np.abs(np.asarray(x0_gains, float).ravel())
@@ -213,13 +225,18 @@ def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: flo
     Cd[1, :] = 0.0  # no derivative term on speed (its derivative feeds straight through from the brakes)
     q_y = np.array([1.0 / w.alt_m ** 2, 1.0 / w.speed_m_s ** 2])
     R = np.diag([1.0 / w.thrust_N ** 2, 1.0 / w.delta_e ** 2])
+    # the payload's swing relative to the canopy (q_pc, theta_pc) must not be excited: weighted
+    Qx = np.zeros((n, n))
+    Qx[4, 4] = 1.0 / w.swing_rate_rad_s ** 2
+    Qx[5, 5] = 1.0 / w.swing_rad ** 2
     # DC gain signs: thrust climbs, brake slows
     G_lon, J_lon, ev_lon = _servo_design(A, B, C, Cd, q_y, R, [[2.0, 20.0, 40.0], [0.02, 0.03, 0.0]],
-                                         [1.0, -1.0])
-    # --- lateral: x = [v_p p_p r_p phi_p r_pc psi_pc psi_p | delta_r | r_f1 | psi_f | r_f], input delta_r_cmd,
+                                         [1.0, -1.0], Qx)
+    # --- lateral: x = [v_p p_p r_p phi_p r_pc psi_pc psi_p | delta_r | r_f1 | psi_f | r_f | p_f], input delta_r_cmd,
     #     output psi_p and its rate, both low-passed (psi_f, r_f)
     At0, Bt0 = Ap[np.ix_(ti, ti)], Bp[np.ix_(ti, [2])]
-    At = np.zeros((11, 11))
+    nt = 12
+    At = np.zeros((nt, nt))
     At[0:7, 0:7] = At0
     At[0:7, 7] = Bt0[:, 0]
     At[7, 7] = -1.0 / w.brake_tau_s
@@ -232,14 +249,24 @@ def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: flo
     At[10, 10] = -1.0 / tf
     At[9, 6] = 1.0 / tf  # psi_f
     At[9, 9] = -1.0 / tf
-    Bt = np.zeros((11, 1))
+    # roll damper: delta_r -= k_roll p_f (payload roll rate, low-passed once): heading and yaw-rate
+    # feedback both take damping from the lightly damped lateral swing (~9 s), roll rate adds it
+    At[11, 1] = 1.0 / tf
+    At[11, 11] = -1.0 / tf
+    At[7, 11] = -w.roll_damper / w.brake_tau_s
+    Bt = np.zeros((nt, 1))
     Bt[7, 0] = 1.0 / w.brake_tau_s
-    Ct = np.zeros((1, 11))
+    Ct = np.zeros((1, nt))
     Ct[0, 9] = 1.0
-    Cdt = np.zeros((1, 11))
+    Cdt = np.zeros((1, nt))
     Cdt[0, 10] = 1.0
+    Qt = np.zeros((nt, nt))
+    Qt[4, 4] = 1.0 / w.swing_rate_rad_s ** 2  # r_pc
+    Qt[5, 5] = 1.0 / w.swing_rad ** 2  # psi_pc
+    Qt[1, 1] = 1.0 / w.roll_rate_rad_s ** 2  # p_p: damps the lateral (Dutch-roll-like) swing
     G_lat, J_lat, ev_lat = _servo_design(At, Bt, Ct, Cdt, np.array([1.0 / w.heading_rad ** 2]),
-                                         np.array([[1.0 / w.delta_r ** 2]]), [[0.003, 0.03, 0.01]], [1.0])
+                                         np.array([[1.0 / w.delta_r ** 2]]), [[0.003, 0.03, 0.01]], [1.0], Qt,
+                                         margin=w.lateral_margin)
     # speed has no derivative term in the design
     info = {
         "trim": {k: float(v) for k, v in tr.summary().items()},
@@ -259,6 +286,7 @@ def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: flo
         static_thrust_N=float(mot.static_thrust_N), zero_thrust_airspeed_m_s=float(mot.zero_thrust_airspeed_m_s),
         max_deflection=float(veh.brakes.max_deflection), thrust_max_N=float(mot.static_thrust_N),
         hdg_rate_tau_s=float(w.rate_filter_s), hdg_rate_ff=_turn_rate_ff(model, tr, alt_msl_m),
+        hdg_roll_damper=float(w.roll_damper),
         info=info,
     )
 

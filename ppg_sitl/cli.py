@@ -1,13 +1,14 @@
 """Command line: argument parsing only; each verb calls one function.
 
     ppg-sitl run        the SITL vehicle over MAVLink (see ppg_sitl/cli_run.py)
-    ppg-sitl trim       steady glide, or powered level flight with --airspeed
+    ppg-sitl trim       steady glide, or powered level flight with --airspeed / --forward-speed
     ppg-sitl modes      eigenvalues and matrices beside the paper's
     ppg-sitl simulate   open-loop manoeuvre or input CSV -> CSV (+ PNG)
     ppg-sitl calibrate  re-fit the default vehicle to the paper
     ppg-sitl synth      measured-looking log with a hidden effect (ppg_sitl/ident)
     ppg-sitl diagnose   log -> replay -> residuals -> cause -> overlay + report (ppg_sitl/ident)
     ppg-sitl vehicles   list the bundled vehicles
+    ppg-sitl gains      design the bundled autopilot's I-PD gains (autopilot/gains.py)
 
 Bad numbers, files or names give a one-line error and exit code 2: every verb's
 options go through the converters of :mod:`ppg_sitl.sitl.cli_args` (finite, in range),
@@ -225,6 +226,39 @@ def cmd_mode_map(args) -> int:
     return 0
 
 
+# --- gains -------------------------------------------------------------------
+def cmd_gains(args) -> int:
+    """Design the bundled autopilot's I-PD gains from the eq. 54 payload model (autopilot/gains.py)."""
+    from autopilot.gains import design_gains, fit_forward_speed
+    from ppg_sitl.analysis.trim import TrimError
+
+    model = _model(args.vehicle)
+    try:
+        g = design_gains(model, forward_speed_m_s=args.forward_speed, alt_msl_m=args.alt)
+        fit = fit_forward_speed(model, alt_msl_m=args.alt)
+    except TrimError as exc:
+        raise CliError(str(exc)) from None
+    params = g.to_params()
+    params.update({k: v for k, v in fit.items() if k.startswith("EK_")})
+    info = g.info
+    if args.json:
+        design = {k: v for k, v in info.items() if not k.startswith("poles")}
+        for k in ("poles_longitudinal", "poles_lateral"):
+            design[k] = [[c.real, c.imag] for c in info[k]]
+        design["forward_speed_fit_max_error_m_s"] = fit["max_error_m_s"]
+        print(json.dumps({"vehicle": model.vehicle.name, "params": params, "design": design}, indent=2))
+        return 0
+    tr = info["trim"]
+    print(f"{model.vehicle.name}: I-PD gains at level flight u_c = {args.forward_speed:g} m/s, {args.alt:g} m MSL "
+          f"(airspeed {tr['airspeed_m_s']:.4g} m/s, thrust {tr['thrust_N']:.4g} N)")
+    for k, v in params.items():
+        print(f"  {k:16s} {v: .6g}")
+    for k in ("poles_longitudinal", "poles_lateral"):
+        slow = sorted(info[k], key=lambda c: c.real, reverse=True)[:4]
+        print(f"  {k}: " + ", ".join(f"{c.real:.3f}{c.imag:+.3f}j" for c in slow) + " ...")
+    return 0
+
+
 def cmd_params(args) -> int:
     from ppg_sitl.sitl.process import SitlConfig, VehicleProcess
 
@@ -396,6 +430,14 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--markdown", action="store_true")
     pp.add_argument("--no-autopilot", action="store_true", help="without the bundled autopilot's parameters")
     pp.set_defaults(func=cmd_params)
+
+    gn = sub.add_parser("gains", help="design the bundled autopilot's I-PD gains from the linear model (eq. 54)")
+    gn.add_argument("--vehicle", default="default")
+    gn.add_argument("--forward-speed", type=_finite(positive=True), default=8.0,
+                    help="design point: level flight at this canopy u_c, m/s (default 8)")
+    gn.add_argument("--alt", type=_finite(), default=0.0, help="design altitude MSL, m (default 0)")
+    gn.add_argument("--json", action="store_true")
+    gn.set_defaults(func=cmd_gains)
 
     mm = sub.add_parser("mode-map", help="teach MAVProxy/pymavlink the vehicle's mode names "
                                          "(merges ~/.pymavlink/custom_mode_map.json)")
