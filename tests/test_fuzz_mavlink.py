@@ -28,6 +28,7 @@ import math
 import os
 import random
 import re
+import socket
 import struct
 import subprocess
 import sys
@@ -41,6 +42,7 @@ from pymavlink import mavutil
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M
 from ppg_sitl.sitl.mavlink.dialect import new_codec
 from ppg_sitl.sitl.mavlink.fastpack import FLT_MAX, crc16
+from ppg_sitl.sitl.mavlink.streams import DEFAULT_RATES_HZ
 from ppg_sitl.testing.sitl_vehicle import free_udp_port
 
 NAN, INF = float("nan"), float("inf")
@@ -110,13 +112,13 @@ def random_payload(cls, rnd: random.Random) -> bytes:
     out = bytearray()
     for name in cls.ordered_fieldnames:
         size = SIZES[types[name]] * max(1, lengths[name])
-        if name == "target_system" and cls.id not in SIGNING_OTHERS_ONLY:
-            out += bytes([rnd.choice([SYSID, 0])])
+        if name == "target_system":
+            out += bytes([rnd.choice([SYSID, 0]) if cls.id not in SIGNING_OTHERS_ONLY else rnd.randrange(2, 256)])
         elif name == "target_component":
             out += bytes([rnd.choice([1, 0])])
         else:
             out += bytes(rnd.randrange(256) for _ in range(size))
-    if rnd.random() < 0.3:
+    if rnd.random() < 0.3 and cls.id not in SIGNING_OTHERS_ONLY:  # (a cut target would read 0)
         out = out[:rnd.randint(1, len(out))]
     return bytes(out)
 
@@ -163,6 +165,9 @@ class Vehicle:
         self.port = free_udp_port()
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}", source_system=255,
                                                source_component=190, dialect="development")
+        # a REQUEST_DATA_STREAM in the fuzz may raise every stream to the physics rate: a deep
+        # buffer, so that no reply is lost on our side while we are busy sending
+        self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 24)
         cmd = [sys.executable, "-c", _LAUNCH, "run", "--gcs-port", str(self.port), "--api-port", "0",
                "--no-tlog", "--verbose", "--start-agl", "1500", *args]
         self.log_path = log_path
@@ -427,6 +432,11 @@ def run_fuzz(log_path, seed: int, variants: int, raw_variants: int, extra_args: 
         report["unanswered"] = {c: n - acks.get(c, 0) for c, n in addressed.items() if acks.get(c, 0) < n}
         if signed:
             report.update(signed_phase(v, rnd, cmds))
+        # the fuzz may have set any stream to any rate (SET_MESSAGE_INTERVAL allows up to the
+        # physics rate, one message at a time): defaults again, so that this client keeps up
+        for mid in sorted(DEFAULT_RATES_HZ):
+            v.conn.mav.command_long_send(SYSID, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, 0, 0, 0, 0, 0, 0)
+        settle(v)
         # the vehicle still serves everything
         hb = v.wait("HEARTBEAT", 30.0)
         report["heartbeat"] = hb is not None

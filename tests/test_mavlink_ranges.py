@@ -284,3 +284,13 @@ def test_packable_saturates_in_place_for_pymavlink_signed_packing():
     assert back.latitude == 2**31 - 1
     st = M.MAVLink_statustext_message(6, b"hello", 0, 0)
     assert fastpack.packable(st) is st and st.text == "hello"  # in range: untouched
+
+
+def test_request_data_stream_is_capped():
+    from ppg_sitl.sitl.mavlink.streams import STREAM_MAX_HZ, StreamScheduler
+
+    s = StreamScheduler(min_interval_s=0.0025)
+    s.request_data_stream(M.MAV_DATA_STREAM_ALL, 65535, True, 0.0)
+    assert s.interval_us(M.MAVLINK_MSG_ID_ATTITUDE) == round(1e6 / STREAM_MAX_HZ)
+    assert s.set_interval_us(M.MAVLINK_MSG_ID_ATTITUDE, 2500, 0.0)  # one message: up to 400 Hz
+    assert s.interval_us(M.MAVLINK_MSG_ID_ATTITUDE) == 2500

@@ -30,9 +30,11 @@ import time
 
 REPORT = "MAVSDK-LOSSY-REPORT "
 N_ITEMS = 20
-#: MAVSDK gives up an item after 4 resends (its transfer's retries): at 30 % loss each way that
-#: fails one 20-item download in two, so the client, as an app would, tries a transfer again
-UPLOAD_TRIES, DOWNLOAD_TRIES = 4, 8
+#: MAVSDK gives up an item after 4 resends (its transfer's retries) and fails an upload whose
+#: final ACK is lost: measured here over 10 rounds of 20 items, uploads failed first time in
+#: 2/1/4 rounds and downloads in 0/1/1 at 10/20/30 % loss each way, so the client, as an app
+#: would, tries a failed transfer again
+UPLOAD_TRIES, DOWNLOAD_TRIES = 8, 10
 
 
 def mission_items(n: int = N_ITEMS, salt: int = 0) -> list[dict]:

@@ -60,6 +60,10 @@ DATA_STREAMS: dict[int, tuple[int, ...]] = {
 DATA_STREAMS[M.MAV_DATA_STREAM_ALL] = tuple(sorted({m for v in DATA_STREAMS.values() for m in v}))
 
 MAX_RATE_HZ = 400.0
+#: REQUEST_DATA_STREAM rates are capped here: one "all streams at 65535 Hz" would otherwise send
+#: every stream at the physics rate (~6000 packets/s; measured: 90 % of the real-time steps
+#: late).  SET_MESSAGE_INTERVAL, one message at a time, still goes up to MAX_RATE_HZ.
+STREAM_MAX_HZ = 50.0
 
 
 class StreamScheduler:
@@ -115,7 +119,7 @@ class StreamScheduler:
                 if mid != M.MAVLINK_MSG_ID_HEARTBEAT:
                     self._set(mid, -1.0, now)
                 continue
-            hz = max(float(rate_hz), default)
+            hz = min(max(float(rate_hz), default), max(default, STREAM_MAX_HZ))
             self._set(mid, 1.0 / hz, now)
         return True
 
