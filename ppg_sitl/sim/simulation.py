@@ -101,6 +101,11 @@ class Simulation:
         self.home = tuple(float(v) for v in home)
         self.seed = int(seed)
         self.wind = wind if wind is not None else WindField(seed=self.seed, smoothing_length_m=vehicle.geometry.chord_m)
+        ext = vehicle.extensions  # a fitted overlay's steady wind (ppg-sitl diagnose) is the default wind
+        if wind is None and (ext.wind_n_m_s or ext.wind_e_m_s or ext.wind_d_m_s):
+            self.wind.speed_m_s = math.hypot(ext.wind_n_m_s, ext.wind_e_m_s)
+            self.wind.from_deg = math.degrees(math.atan2(-ext.wind_e_m_s, -ext.wind_n_m_s)) % 360.0
+            self.wind.vertical_m_s = -ext.wind_d_m_s
         self.actuators = Actuators(vehicle)
         self.sensors = SensorSuite(vehicle.sensors, self.home[0], self.home[1], self.home[2], seed=self.seed)
         self._l_c = self.model.P[L_C]
