@@ -358,3 +358,24 @@ def test_readme_fixture_example(tmp_path):
                         str(tmp_path), str(tmp_path / "test_user.py")], capture_output=True, text=True,
                        timeout=900, cwd=tmp_path)
     assert r.returncode == 0 and "1 passed" in r.stdout, r.stdout[-3000:]
+
+
+def test_fast_decode_equals_pymavlink():
+    from ppg_sitl.fly.gcs import FAST, fast_decode
+    from ppg_sitl.sitl.mavlink.dialect import new_codec
+
+    enc, dec = new_codec(1, 1), new_codec(2, 2)
+    msgs = [M.MAVLink_hil_state_quaternion_message(123456789, [0.5, -0.5, 0.5, 0.5], 0.1, -0.2, 0.0,
+                                                    473977420, 85455940, 638000, 100, -50, 0, 950, 0,
+                                                    0, 0, 0),  # zero tail: truncated payload
+            M.MAVLink_hil_state_quaternion_message(1, [1.0, 0, 0, 0], 0, 0, 0, -1, -2, -3, -4, -5, -6,
+                                                    7, 8, -9, -10, -11),
+            M.MAVLink_servo_output_raw_message(4000000, 0, 1000, 1500, 2000, *([0] * 13))]
+    for msg in msgs:
+        buf = bytes(msg.pack(enc))
+        ref = dec.decode(bytearray(buf))
+        got = fast_decode(FAST[ref.get_msgId()], buf[10:10 + buf[1]])
+        assert got.get_type() == ref.get_type()
+        for k in ref.ordered_fieldnames:
+            a, b = getattr(ref, k), getattr(got, k)
+            assert (list(a) if isinstance(a, list | tuple) else a) == (list(b) if isinstance(b, list | tuple) else b), k

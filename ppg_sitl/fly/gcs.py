@@ -32,6 +32,39 @@ WANTED = frozenset({
 })
 
 
+#: the two frequent ones are unpacked straight from the payload (no CRC check: loopback UDP),
+#: several times cheaper than pymavlink's decode
+FAST = {M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: M.MAVLink_hil_state_quaternion_message,
+        M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: M.MAVLink_servo_output_raw_message}
+
+
+class FastMsg:
+    """A decoded message's fields as attributes (what the recorder reads), with get_type()."""
+
+    def __init__(self, name: str):
+        self._name = name
+
+    def get_type(self) -> str:
+        return self._name
+
+
+def fast_decode(cls, payload: bytes) -> FastMsg:
+    """Unpack a MAVLink 2 payload (trailing zeros may be truncated) of message class ``cls``."""
+    u = cls.unpacker
+    vals = u.unpack(payload[:u.size].ljust(u.size, b"\0"))
+    m = FastMsg(cls.msgname)
+    d = m.__dict__
+    i = 0
+    for name, n in zip(cls.ordered_fieldnames, cls.array_lengths):
+        if n:
+            d[name] = vals[i:i + n]
+            i += n
+        else:
+            d[name] = vals[i]
+            i += 1
+    return m
+
+
 class LinkError(RuntimeError):
     pass
 
@@ -108,7 +141,12 @@ class GcsLink:
                 if mid in wanted and sysid == self.sysid:
                     if self.peer is None:
                         self.peer = addr
-                    self._decode(data)
+                    cls = FAST.get(mid) if b0 == 0xFD else None
+                    if cls is not None and self.on_message is not None:
+                        self.decoded += 1
+                        self.on_message(fast_decode(cls, data[10:10 + data[1]]))
+                    else:
+                        self._decode(data)
                 elif self.peer is None and sysid == self.sysid:
                     self.peer = addr
             if n >= limit:
