@@ -237,6 +237,12 @@ def fly(mission, *, speedup: float = math.inf, params: dict | None = None, seed:
     try:
         run = VehicleRun(args, work / "vehicle.log")
         _fly_loop(m, run, link, rec, sim_limit, wall_limit, say)
+    except BaseException:
+        if tmp is not None:  # the caller sees the error; the vehicle log is not kept
+            if run is not None:
+                run.stop()
+            tmp.cleanup()
+        raise
     finally:
         if run is not None:
             rc = run.stop()
