@@ -34,6 +34,7 @@ from ppg_sitl.fly.missionfile import (
 )
 from ppg_sitl.fly.record import Recorder
 from ppg_sitl.fly.report import Report, build_report
+from ppg_sitl.sitl.child import child_launch
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M
 
 PX4_MAIN_MANUAL, PX4_MAIN_AUTO, PX4_AUTO_MISSION = 1, 4, 4
@@ -47,32 +48,13 @@ class FlyError(RuntimeError):
     """fly could not run the flight (vehicle did not start, upload refused...)."""
 
 
-#: on Linux the vehicle is started through this: PR_SET_PDEATHSIG (SIGTERM when the thread that
-#: started it dies, e.g. the caller was SIGKILLed), then exec of the real command line (a wrapper,
-#: not subprocess's preexec_fn, which is unsafe in a threaded caller)
-#: (a parent that died before the prctl is caught by comparing the parent pid with the one given)
-_PDEATHSIG_EXEC = ("import ctypes, os, signal, sys\n"
-                   "try:\n"
-                   "    ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)\n"
-                   "except Exception:\n"
-                   "    pass\n"
-                   "if str(os.getppid()) != os.environ.pop('PPG_SITL_PARENT_PID', str(os.getppid())):\n"
-                   "    sys.exit(1)\n"
-                   "os.execv(sys.executable, [sys.executable] + sys.argv[1:])\n")
-
-
 class VehicleRun:
     """A ``ppg-sitl run`` subprocess in its own process group; ``stop()`` is idempotent."""
 
     def __init__(self, args: list[str], log_path: Path, cwd: str | None = None):
         self.log = open(log_path, "w")  # noqa: SIM115 - closed in stop()
         self.cmd = [sys.executable, "-m", "ppg_sitl.cli", "run", *args]
-        launch = self.cmd
-        if sys.platform.startswith("linux"):
-            launch = [sys.executable, "-c", _PDEATHSIG_EXEC, *self.cmd[1:]]
-        env = dict(os.environ)
-        env.setdefault("MAVLINK20", "1")
-        env["PPG_SITL_PARENT_PID"] = str(os.getpid())
+        launch, env = child_launch(self.cmd)
         self.proc = subprocess.Popen(launch, stdout=self.log, stderr=subprocess.STDOUT, cwd=cwd,
                                      env=env, start_new_session=True)
         self._stopped = False
@@ -271,8 +253,7 @@ def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_lim
 
     def check_alive():
         if not run.alive():
-            raise FlyError(f"vehicle exited with code {run.proc.returncode}: {run.last_log_line()} "
-                           f"(see {run.log.name})")
+            raise FlyError(f"vehicle exited with code {run.proc.returncode}: {run.last_log_line()}")
 
     # 1. the vehicle's first packets (and a HIL_STATE_QUATERNION: where it is)
     while rec.last is None:
