@@ -39,6 +39,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from ppg_sitl.sitl.child import child_launch
+
 os.environ.setdefault("MAVLINK20", "1")
 
 #: name -> (main, sub) in PX4's layout, when the bundled autopilot's table cannot be imported
@@ -96,8 +98,9 @@ class Vehicle:
             cmd += ["--param", f"{str(k).upper()}={float(v):.9g}"]
         cmd += list(args)
         self._log = open(self.log_dir / "vehicle.log", "w")  # noqa: SIM115 - closed in stop()
-        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
-                                     start_new_session=True)
+        launch, env = child_launch(cmd)  # dies with the caller, even a SIGKILLed one
+        self.proc = subprocess.Popen(launch, stdout=self._log, stderr=subprocess.STDOUT,
+                                     start_new_session=True, env=env)
         self._stopped = False
         atexit.register(self.stop)
         try:

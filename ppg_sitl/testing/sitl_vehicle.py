@@ -17,6 +17,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil  # noqa: E402
 
+from ppg_sitl.sitl.child import child_launch  # noqa: E402
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M  # noqa: E402
 
 
@@ -43,7 +44,9 @@ class SitlVehicle:
             cmd += ["--no-tlog"]
         cmd += list(args)
         self.sysid = instance + 1
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=cwd, text=True)
+        launch, env = child_launch(cmd)  # dies with the test process, even a SIGKILLed one
+        self.proc = subprocess.Popen(launch, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=cwd,
+                                     text=True, env=env)
         self.output = ""
 
     # -- lifecycle -------------------------------------------------------------
