@@ -222,3 +222,21 @@ def test_subprocess_autopilot_samples_do_not_depend_on_the_gcs(tmp_path):
     b = _run_subprocess(tmp_path, "fast", 200.0)
     assert len(a["imu"]) == len(b["imu"]) == 300
     assert a == b
+
+
+def test_both_simulations_satisfy_the_process_contract():
+    """The model's Simulation and the stand-in have what the process uses (sitl/contracts.py)."""
+    from ppg_sitl.config.vehicle import load_vehicle
+    from ppg_sitl.sim.simulation import Simulation
+    from ppg_sitl.sitl.contracts import AutopilotSlot, Sensors, SimulatedVehicle
+    from ppg_sitl.testing.fakesim import FakeSimulation
+
+    v = load_vehicle("default")
+    for sim in (Simulation(v), FakeSimulation(v)):
+        assert isinstance(sim, SimulatedVehicle), type(sim)
+        assert isinstance(sim.sensors, Sensors), type(sim.sensors)
+        for name in ("command", "left", "right", "motor", "battery"):
+            assert hasattr(sim.actuators, name), name
+        for name in ("speed_m_s", "from_deg", "vertical_m_s", "turbulence_sigma_m_s", "add_gust"):
+            assert hasattr(sim.wind, name), name
+    assert isinstance(Recorder(None), AutopilotSlot)

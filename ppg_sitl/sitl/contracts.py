@@ -9,8 +9,9 @@
     process asks :func:`has` before it uses one.
 :class:`SimulatedVehicle`
     The simulation as the process sees it: ``dt``, ``step()``, ``truth()``, ``home``,
-    ``status`` / ``status_text`` / ``touchdown``, ``sensors`` (:class:`Sensors`), ``actuators``
-    (:class:`ActuatorsView`), ``wind`` (:class:`WindControl`).  Both
+    ``status`` / ``status_text`` / ``touchdown``, ``sensors`` (:class:`Sensors`, with the
+    :class:`SensorErrors` settings), ``actuators`` (:class:`ActuatorsView`: commands and the
+    failure flags), ``wind`` (:class:`WindControl`).  Both
     :class:`ppg_sitl.sim.simulation.Simulation` and the stand-in
     :class:`ppg_sitl.testing.fakesim.FakeSimulation` satisfy it.
 
@@ -91,6 +92,26 @@ class Sensors(Protocol):
 
     def draw_imu_noise(self) -> Any:
         """The noise of the next IMU sample (the schedule draws it at every IMU tick)."""
+
+
+class SensorErrors(Protocol):
+    """The sensor error settings the SIM_* parameters write (read at every sample).  A stand-in
+    may lack some: the parameter then warns once and has no effect (vehicle_params)."""
+
+    accel_noise_m_s2: float
+    gyro_noise_rad_s: float
+    mag_noise_gauss: float
+    baro_noise_pa: float
+    diff_pressure_noise_pa: float
+    temperature_noise_K: float
+    gps_eph_m: float
+    gps_epv_m: float
+    gps_vel_noise_m_s: float
+    gps_latency_s: float
+    gps_fix_type: int
+    gps_satellites: int
+    accel_bias: Any  #: 3-vector, changed in place
+    gyro_bias: Any
 
 
 class ActuatorsView(Protocol):
