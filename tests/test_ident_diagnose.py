@@ -121,3 +121,28 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
     bad.write_text("time_s,gyro_x\n0,0\n")
     assert main(["diagnose", str(bad)]) == 2
     assert "missing column(s)" in capsys.readouterr().err
+
+
+def test_log_from_simulate_with_a_changed_vehicle_and_added_noise(model, tmp_path, capsys):
+    veh = tmp_path / "twisted.yaml"
+    veh.write_text("base: default\njoints:\n  k: 0.07\n  c: 3.0\n")
+    sim = tmp_path / "sim.csv"
+    assert main(["simulate", "--vehicle", str(veh), "--maneuver", "differential-wave", "--duration", "40",
+                 "--rate", "100", "--out", str(sim)]) == 0
+    capsys.readouterr()
+    # post-processed sensor errors: white noise on the IMU columns
+    lines = sim.read_text().splitlines()
+    names = lines[0].split(",")
+    data = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
+    rng = np.random.default_rng(4)
+    for c, s in (("gyro_x_p", 0.002), ("gyro_y_p", 0.002), ("gyro_z_p", 0.002), ("acc_x_p", 0.05),
+                 ("acc_y_p", 0.05), ("acc_z_p", 0.05)):
+        data[:, names.index(c)] += s * rng.standard_normal(len(data))
+    noisy = tmp_path / "noisy.csv"
+    noisy.write_text(lines[0] + "\n" + "\n".join(",".join(f"{v:.9g}" for v in row) for row in data) + "\n")
+    log = read_csv(noisy)
+    assert any("simulate CSV" in n for n in log.notes)
+    d = diagnose(model, log)
+    assert d.cause == "line_twist", [(c.name, c.score) for c in d.candidates]
+    for p, v in (("k", 0.07), ("c", 3.0)):
+        assert abs(d.parameters[p]["value"] - v) <= Z_MAX * d.parameters[p]["sigma"], (p, d.parameters[p])

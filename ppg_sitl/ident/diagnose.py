@@ -355,7 +355,9 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
         Jc = data.cost_by_channel(res, data.held)
         Jh = sum(Jc.values())
         w = data.weighted(res, data.held)
-        infl = stats.inflation(w)
+        # samples per independent sample of the misfit: a residual at (or below) the noise level
+        # counts every sample, whatever the colour of what little is left
+        infl = 1.0 + (stats.inflation(w) - 1.0) * max(0.0, 1.0 - len(w) / max(float(w @ w), 1e-300))
         gain_ch = {ch: J0_ch[ch] - Jc[ch] for ch in J0_ch}
         pos = sum(max(g, 0.0) for g in gain_ch.values())
         share = (sum(max(gain_ch[ch], 0.0) for ch in e.signature if ch in gain_ch) / pos) if pos > 0 else 0.0

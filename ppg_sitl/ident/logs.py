@@ -34,6 +34,11 @@ OPTIONAL = ("roll", "pitch", "yaw", "north_m", "east_m", "down_m", "vn", "ve", "
 CHANNELS = IMU + OPTIONAL
 REQUIRED = ("time_s",) + INPUTS + IMU
 
+#: `ppg-sitl simulate` output columns -> log columns
+SIMULATE_NAMES = {"t": "time_s", "thrust_N": "thrust_N", "delta_left": "brake_left",
+                  "delta_right": "brake_right", "gyro_x_p": "gyro_x", "gyro_y_p": "gyro_y",
+                  "gyro_z_p": "gyro_z", "acc_x_p": "acc_x", "acc_y_p": "acc_y", "acc_z_p": "acc_z",
+                  "phi_p": "roll", "theta_p": "pitch", "psi_p": "yaw"}
 #: a step in time longer than this many median sample intervals (and 0.2 s) is a gap
 GAP_FACTOR = 5.0
 GAP_MIN_S = 0.2
@@ -177,6 +182,9 @@ def read_csv(path: str | Path) -> Log:
     if not header:
         raise LogError(f"{src}: empty file")
     header = [h.strip() for h in header]
+    from_simulate = "t" in header and "gyro_x_p" in header and "time_s" not in header
+    if from_simulate:  # a `ppg-sitl simulate` CSV: its payload IMU and attitude under the log's names
+        header = [SIMULATE_NAMES.get(h, "sim:" + h) for h in header]
     col = {h: i for i, h in enumerate(header)}
     missing = [c for c in REQUIRED if c not in col]
     thr = [c for c in THRUST_COLUMNS if c in col]
@@ -212,7 +220,10 @@ def read_csv(path: str | Path) -> Log:
     inputs = data[:, [1, 2, 3]]
     channels = {c: data[:, names.index(c)] for c in CHANNELS if c in names}
     log = validate(t, inputs, throttle, channels, src, lambda i: f"line {i + 2}")
-    if unknown:
+    if from_simulate:
+        log.notes.append(f"{src}: read as a ppg-sitl simulate CSV (payload IMU and attitude; its "
+                         "canopy states are not measurements)")
+    elif unknown:
         log.notes.append(f"{src}: ignored column(s) {', '.join(unknown)}")
     return log
 
