@@ -107,7 +107,9 @@ class Controller:
 
     def update(self, dt_s: float, nav: NavState, sp: Setpoint) -> ActuatorCommand:
         g = self.gains
-        dt = max(float(dt_s), 0.0)
+        dt = float(dt_s)
+        if dt < 0.0:
+            dt = 0.0
         h = nav.alt_msl_m
         u = nav.forward_speed_m_s
         psi, r = self._heading(nav, sp)
@@ -120,14 +122,14 @@ class Controller:
         # heading and yaw rate low-passed (the yaw rate twice): the payload's relative yaw under the
         # canopy (~5 rad/s, lightly damped) is not fed back
         tf = g.hdg_rate_tau_s
-        c = 1.0 if tf <= 0.0 else min(1.0, dt / tf)
+        c = 1.0 if tf <= dt else dt / tf
         self.r_f1 += c * (r - self.r_f1)
         self.r_f += c * (self.r_f1 - self.r_f)
         self.p_f += c * (float(nav.omega_p[0]) - self.p_f)
         self.psi_f = wrap_pi(self.psi_f + c * wrap_pi(psi - self.psi_f))
         # the P parts' zeros follow the set points (see the module docstring)
         tau = self.ref_tau_s
-        f = 1.0 if tau <= 0.0 else min(1.0, dt / tau)
+        f = 1.0 if tau <= dt else dt / tau
         self.p_alt += f * (sp.alt_msl_m - self.p_alt)
         self.p_spd += f * (sp.forward_speed_m_s - self.p_spd)
         self.p_hdg = self.psi_ref  # the heading reference is already shaped (rate and acceleration limits)
@@ -138,14 +140,18 @@ class Controller:
         e_h = sp.alt_msl_m - h
         self.alt_error_m = e_h
         rho = _isa_density(h)
-        V = max(nav.airspeed_m_s, 0.0)
-        t_max = min(g.thrust_max_N, self._thrust(1.0, V, rho))
+        V = nav.airspeed_m_s
+        if V < 0.0:
+            V = 0.0
+        t_max = self._thrust(1.0, V, rho)
+        if g.thrust_max_N < t_max:
+            t_max = g.thrust_max_N
         F = g.thrust_ff_N + self.i_alt - g.alt_kp * (h - self.p_alt) - g.alt_kd * nav.alt_rate_m_s
         if sp.throttle_enabled:
             push = g.alt_ki * e_h
             if not ((F >= t_max and push > 0.0) or (F <= 0.0 and push < 0.0)):
                 self.i_alt += push * dt
-        F = min(max(F, 0.0), t_max)
+        F = 0.0 if F < 0.0 else t_max if F > t_max else F
         self.thrust_N = F if sp.throttle_enabled else 0.0
         throttle = self._throttle(F, V, rho) if sp.throttle_enabled else 0.0
 
@@ -161,32 +167,34 @@ class Controller:
         # rate that would reach the set point with the acceleration limit (a bang-bang profile)
         err = wrap_pi(sp.heading_rad - self.psi_ref)
         amax = g.hdg_acc_max
-        want = math.copysign(min(rmax, math.sqrt(2.0 * amax * abs(err))), err) + r_sp
+        stop = math.sqrt(2.0 * amax * abs(err))
+        want = math.copysign(rmax if rmax < stop else stop, err) + r_sp
         prev = self.psi_ref_rate
         dmax = amax * dt
-        r_ff = min(max(want, prev - dmax), prev + dmax)
+        r_ff = prev - dmax if want < prev - dmax else prev + dmax if want > prev + dmax else want
         if dt > 0.0 and abs(err) < abs(r_ff - r_sp) * dt:  # arrive exactly
             r_ff = r_sp + err / dt
         self.psi_ref = wrap_pi(self.psi_ref + r_ff * dt)
         self.psi_ref_rate = r_ff
         e_p = wrap_pi(self.psi_ref - self.psi_f)
-        e_pc = min(max(e_p, -g.hdg_err_max), g.hdg_err_max)
+        emax = g.hdg_err_max
+        e_pc = -emax if e_p < -emax else emax if e_p > emax else e_p
         dr = (self.heading_rate_ff * r_ff + self.i_hdg - g.hdg_kp * wrap_pi(self.psi_f - self.p_hdg)
               - g.hdg_kd * (self.r_f - r_ff) - g.hdg_roll_damper * self.p_f)
         full = g.max_deflection
         # mixing: the difference (heading) has priority over the sum (speed): a brake that would
         # go below zero or beyond full travel shifts both, so delta_r survives as long as it fits
         dl_c, dr_c = 0.5 * (de - dr), 0.5 * (de + dr)
-        lo = min(dl_c, dr_c)
+        lo = dl_c if dl_c < dr_c else dr_c
         if lo < 0.0:
             dl_c -= lo
             dr_c -= lo
-        hi = max(dl_c, dr_c)
+        hi = dl_c if dl_c > dr_c else dr_c
         if hi > full:
             dl_c -= hi - full
             dr_c -= hi - full
-        dl_c = min(max(dl_c, 0.0), full)
-        dr_c = min(max(dr_c, 0.0), full)
+        dl_c = 0.0 if dl_c < 0.0 else full if dl_c > full else dl_c
+        dr_c = 0.0 if dr_c < 0.0 else full if dr_c > full else dr_c
         de_eff, dr_eff = dl_c + dr_c, dr_c - dl_c
         push_u = g.spd_ki * e_u
         if not ((de_eff < de - 1e-9 and push_u > 0.0) or (de_eff > de + 1e-9 and push_u < 0.0)):

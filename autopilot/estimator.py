@@ -147,7 +147,6 @@ class Estimator:
         self._u_pitot = 0.0
         self._side = 0.0
         self._nav = NavState()
-        self._out = np.zeros(K.N_OUT)
         self._att_ok = math.radians(3.0)
         self._tan_alpha = math.tan(math.radians(self.params["EK_ALPHA"]))
 
@@ -295,9 +294,9 @@ class Estimator:
             n = NavState()
             n.t_s = float(t_s)
             return n
-        o = self._out
+        o = np.empty(K.N_OUT)  # fresh each time: the NavState's vectors are views of it
         K.outputs(self.x, self.P, self._gyro_prev, o)
-        (pn, pe, pd, vn, ve, vd, _, _, _, _, roll, pitch, yaw, _, _, _, wn, we, s_pos, s_wind, s_att,
+        (pn, pe, pd, vn, ve, vd, _, _, _, _, roll, pitch, yaw, w0, w1, _, wn, we, s_pos, s_wind, s_att,
          side, ab_x, ab_n, ab_z) = o.tolist()
         lat0, lon0, alt0 = self._origin
         kn, ke = self._k_geo
@@ -311,7 +310,6 @@ class Estimator:
                 ax, ay, az = u, side * k, ab_z * k
             else:
                 ax, ay, az = u, 0.0, u * self._tan_alpha
-            w0, w1 = o[13], o[14]
             arm = p["EK_ARM"]
             ax -= w1 * arm
             ay += w0 * arm
@@ -322,8 +320,8 @@ class Estimator:
         n = _new(NavState)
         n.__dict__ = {
             "t_s": float(t_s), "lat_deg": lat0 + math.degrees(pn / kn), "lon_deg": lon0 + math.degrees(pe / ke),
-            "alt_msl_m": alt0 - pd, "pos_ned_m": o[0:3].copy(), "vel_ned_m_s": o[3:6].copy(),
-            "quat": o[6:10].copy(), "roll": roll, "pitch": pitch, "yaw": yaw, "omega_p": o[13:16].copy(),
+            "alt_msl_m": alt0 - pd, "pos_ned_m": o[0:3], "vel_ned_m_s": o[3:6],
+            "quat": o[6:10], "roll": roll, "pitch": pitch, "yaw": yaw, "omega_p": o[13:16],
             "airspeed_m_s": airspeed, "wind_ned_m_s": np.array((wn, we, 0.0)), "forward_speed_m_s": uc,
             "alt_rate_m_s": -vd, "pos_sigma_m": s_pos, "wind_sigma_m_s": s_wind, "att_sigma_rad": s_att,
             "converged": (self._t_imu - self._t_init > 10.0 and s_att < self._att_ok and s_pos < 10.0),
