@@ -303,7 +303,8 @@ def _track_metrics(rep: Report, m: Mission, rec: Recorder, st: np.ndarray, loc: 
     rep.series = {"t": t, "n": n, "e": e, "alt": alt, "alt_target": series_target,
                   "airspeed": st[:, 10], "groundspeed": np.hypot(st[:, 4], st[:, 5]),
                   "yaw_deg": np.degrees(st[:, 7]) % 360.0, "act": act, "waypoints": wp,
-                  "home_ne": (0.0, 0.0), "auto_t": auto_t, "reached": list(rec.reached)}
+                  "home_ne": (0.0, 0.0), "auto_t": auto_t, "reached": list(rec.reached),
+                  "auto_ne": (float(np.interp(auto_t, t, n)), float(np.interp(auto_t, t, e)))}
 
 
 def _read_truth(path) -> dict[str, np.ndarray]:
@@ -382,6 +383,11 @@ def plot_report(rep: Report, d: Path) -> list[Path]:
                 label="mission")
         for w in wp:
             ax.annotate(str(w[0]), (w[2], w[1]), textcoords="offset points", xytext=(4, 4), fontsize=8)
+    if "truth" in s and wp:  # the step: the leg from where AUTO began to the far waypoint
+        an, ae = s["auto_ne"]
+        ax.plot([ae, wp[-1][2]], [an, wp[-1][1]], ":", color="tab:red", lw=1.2,
+                label="commanded leg (new heading)")
+        ax.plot([ae], [an], "rs", ms=5, label="step")
     ax.plot([0], [0], "k^", ms=8, label="home")
     ax.plot(s["e"][:1], s["n"][:1], "go", ms=6, label="start")
     spd = rep.wind.get("speed_m_s") or 0.0
@@ -395,7 +401,14 @@ def plot_report(rep: Report, d: Path) -> list[Path]:
         ax.text(x0, y0, f" wind {spd:g} m/s", color="tab:blue", fontsize=9)
     ax.set_xlabel("east, m")
     ax.set_ylabel("north, m")
-    ax.set_aspect("equal", adjustable="datalim")
+    if "truth" in s:  # the step scenario: its waypoint is far off on purpose; frame the track
+        span = max(np.ptp(s["e"]), np.ptp(s["n"]), 100.0) * 0.6
+        ce, cn = (np.max(s["e"]) + np.min(s["e"])) / 2, (np.max(s["n"]) + np.min(s["n"])) / 2
+        ax.set_xlim(ce - span, ce + span)
+        ax.set_ylim(cn - span, cn + span)
+        ax.set_aspect("equal", adjustable="box")
+    else:
+        ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     ax.set_title(f"{rep.mission}: {rep.waypoints_reached}/{rep.waypoints_total} reached, "
