@@ -71,12 +71,20 @@ class Controller:
 
     def __init__(self, gains: Gains | None = None, *, ref_tau_s: float | None = None,
                  heading_rate_ff: float | None = None):
+        #: the gains (may be replaced at any time, e.g. after a parameter change)
         self.gains = gains if gains is not None else Gains.default()
-        g = self.gains
-        self.ref_tau_s = float(g.ref_tau_s if ref_tau_s is None else ref_tau_s)  #: AP_REF_TAU
-        #: AP_HDG_RFF: delta_r per rad/s of commanded turn rate
-        self.heading_rate_ff = float(g.hdg_rate_ff if heading_rate_ff is None else heading_rate_ff)
+        #: overrides of AP_REF_TAU and AP_HDG_RFF (None: the gains' values)
+        self._ref_tau_s = None if ref_tau_s is None else float(ref_tau_s)
+        self._heading_rate_ff = None if heading_rate_ff is None else float(heading_rate_ff)
         self.reset()
+
+    @property
+    def ref_tau_s(self) -> float:
+        return self.gains.ref_tau_s if self._ref_tau_s is None else self._ref_tau_s
+
+    @property
+    def heading_rate_ff(self) -> float:
+        return self.gains.hdg_rate_ff if self._heading_rate_ff is None else self._heading_rate_ff
 
     def reset(self) -> None:
         """Forget the integrators; the next update engages the loops at the present outputs."""
