@@ -71,6 +71,8 @@ def add_fly_parser(subparsers) -> argparse.ArgumentParser:
                    help="write DIR/report.json, track.png, timeseries.png and the vehicle's logs")
     p.add_argument("--timeout", type=_positive, default=None, metavar="S",
                    help="simulated seconds after AUTO before giving up (default: from the mission)")
+    p.add_argument("--linger", type=_positive, default=None, metavar="S",
+                   help="fly on S simulated seconds after completion (measures a final loiter)")
     p.add_argument("--vehicle", default=None, help="vehicle name or YAML (default: the mission's or default)")
     p.add_argument("--wind", type=_wind, default=None, metavar="SPD,FROM[,TURB]",
                    help="steady wind m/s, direction it blows from (deg), Dryden sigma m/s")
@@ -107,7 +109,8 @@ def fly_main(args) -> int:
     try:
         rep = fly(args.mission, speedup=args.speedup, params=dict(args.param), seed=args.seed,
                   report_dir=args.report, timeout_s=args.timeout, vehicle=args.vehicle,
-                  wind=args.wind, autopilot=not args.no_autopilot, progress=progress)
+                  wind=args.wind, autopilot=not args.no_autopilot, progress=progress,
+                  linger_s=args.linger)
     except MissionFileError as exc:
         print(f"ppg-sitl fly: error: {exc}", file=sys.stderr)
         return 2

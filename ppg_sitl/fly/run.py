@@ -152,7 +152,7 @@ def scenario_items(sc: dict, lat: float, lon: float, alt_msl: float, heading_deg
 def fly(mission, *, speedup: float = math.inf, params: dict | None = None, seed: int = 0,
         report_dir=None, timeout_s: float | None = None, vehicle: str | None = None,
         wind: dict | None = None, autopilot: bool = True, truth_log: bool | None = None,
-        wall_timeout_s: float | None = None, plots: bool = True,
+        wall_timeout_s: float | None = None, plots: bool = True, linger_s: float | None = None,
         progress: Callable[[str], None] | None = None, extra_args: list[str] | None = None) -> Report:
     """Fly ``mission`` (a path to a .plan / .waypoints / .yaml file, or a Mission) and return the
     Report (also written to ``report_dir``/report.json with PNG plots when given).
@@ -161,8 +161,12 @@ def fly(mission, *, speedup: float = math.inf, params: dict | None = None, seed:
     bounds the wall clock after the vehicle is up (default: the simulated limit, plus 60 s).
     ``wind``: speed_m_s, from_deg, turbulence_m_s, vertical_m_s (overrides the file's).
     ``autopilot=False`` flies with ``--no-autopilot`` (plumbing only: nothing arms or flies).
+    ``linger_s``: simulated seconds flown on after completion (the report's ``loiter`` figures
+    need 20 s on the circle and more).
     """
     m = mission if isinstance(mission, Mission) else load_mission(mission)
+    if linger_s is not None:  # fly on after completion (e.g. to measure a final loiter's circle)
+        m.linger_s = max(0.0, float(linger_s))
     sim_limit = float(timeout_s) if timeout_s is not None else (
         m.timeout_s if m.timeout_s is not None else estimate_timeout_s(m))
     if not sim_limit > 0:
