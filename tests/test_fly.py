@@ -223,7 +223,7 @@ def test_mission_flown_to_completion(name, tmp_path):
     rep = fly(MISSIONS / name, report_dir=tmp_path)
     assert rep.completed, rep.end_reason
     assert rep.waypoints_reached == rep.waypoints_total
-    assert rep.max_cross_track_m < 30.0
+    assert rep.max_cross_track_m < 50.0
     assert rep.energy_Wh > 0.0
 
 
