@@ -10,9 +10,8 @@ output transform for sensor errors).
 Effects whose ``simulate`` is False change only the sensor outputs, so the
 diagnosis fits them on the nominal replay without re-running the model.
 
-Seams for later work: ``relative_roll`` (a canopy-payload roll DOF, ``k_roll``,
-``c_roll``) needs the 9-DOF dynamics; it registers here once that model exists
-(add a class with ``simulate = True`` whose ``apply`` selects it through the Variant).
+``relative_roll`` (``k_roll``, ``c_roll``) selects the 9-DOF model through
+``Variant.roll``; the replay steps such variants with :mod:`ppg_sitl.ident.kernel9`.
 """
 
 from __future__ import annotations
@@ -43,10 +42,13 @@ class Variant:
     gyro_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
     acc_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
     imu_rot: np.ndarray = field(default_factory=lambda: np.eye(3))  #: payload -> IMU axes
+    #: (k_roll, c_roll) of the 9-DOF relative-roll model (ppg_sitl.model.dynamics9); None: 8-DOF
+    roll: np.ndarray | None = None
 
     def copy(self) -> Variant:
         return Variant(self.P.copy(), self.xp.copy(), self.wind.copy(), self.gyro_bias.copy(),
-                       self.acc_bias.copy(), self.imu_rot.copy())
+                       self.acc_bias.copy(), self.imu_rot.copy(),
+                       None if self.roll is None else self.roll.copy())
 
 
 def nominal_variant(model, brake_rate: float = 0.0) -> Variant:
@@ -358,9 +360,47 @@ class ApparentMassScale(_Base):
         return {"scale": rng.choice([rng.uniform(0.75, 0.85), rng.uniform(1.3, 1.7)])}
 
 
+#: a roll joint at least this stiff (N m/rad) is the 8-DOF model's rigid roll
+K_ROLL_RIGID = 1.0e5
+
+
+class RelativeRoll(_Base):
+    """A canopy-payload roll joint (the paper's missed high-frequency roll-rate oscillation):
+    the 9-DOF model of :mod:`ppg_sitl.model.dynamics9`, roll spring ``k_roll`` and damper
+    ``c_roll`` about X_p through the joint midpoint.  ``k_roll`` >= K_ROLL_RIGID is the 8-DOF."""
+
+    name = "relative_roll"
+    params = ("k_roll", "c_roll")
+    signature = ("gyro_x", "acc_y", "roll", "gyro_z")
+    description = "relative roll between canopy and payload (roll spring and damper at the joint)"
+
+    def nominal(self, model):
+        return np.array([K_ROLL_RIGID, 0.0])
+
+    def prior_scale(self, model):
+        return np.array([1.0e6, 1.0e4])
+
+    def step(self, model):
+        return np.array([1.0, 0.02])
+
+    def bounds(self, model):
+        return np.array([50.0, 0.0]), np.array([K_ROLL_RIGID, 5000.0])
+
+    def grid(self, model):
+        return [(kr, cr) for kr in (400.0, 1000.0, 2500.0, 6000.0) for cr in (5.0, 25.0, 100.0)]
+
+    def apply(self, v, x):
+        kr, cr = float(x[0]), max(float(x[1]), 0.0)
+        if kr < K_ROLL_RIGID:
+            v.roll = np.array([kr, cr])
+
+    def random(self, model, rng):
+        return {"k_roll": rng.uniform(800.0, 3000.0), "c_roll": rng.uniform(10.0, 40.0)}
+
+
 LIBRARY: dict[str, Effect] = {e.name: e for e in (
     Wind(), Turbulence(), ActuatorLag(), ImuBias(), ImuMisalignment(), ThrustLine(), MassError(),
-    LineTwist(), ApparentMassScale())}
+    LineTwist(), ApparentMassScale(), RelativeRoll())}
 
 
 def get(name: str) -> Effect:

@@ -233,14 +233,21 @@ class Replay:
         """Kernel outputs (N, n, 16) of each variant along the segment (NaN from row ``stop`` on,
         if given), and ok (N,)."""
         N = len(variants)
-        X = np.empty((N, 16))
+        X = np.zeros((N, 18))  # 16: 8-DOF; 18: 9-DOF relative-roll variants (v.roll set)
         ACT = np.empty((N, 3))
         for i, v in enumerate(variants):
-            X[i], ACT[i] = self.initial_state(v)
+            X[i, :16], ACT[i] = self.initial_state(v)
+        i9 = np.array([i for i, v in enumerate(variants) if v.roll is not None], int)
+        i8 = np.array([i for i, v in enumerate(variants) if v.roll is None], int)
         ENV = np.tile(self.rho_env, (N, 1))
         for i, v in enumerate(variants):
             ENV[i, 1:4] = v.wind
         PP = np.ascontiguousarray([v.P for v in variants])
+        if len(i9):
+            from ppg_sitl.ident import kernel9
+            from ppg_sitl.model.dynamics9 import pack9
+
+            PP9 = np.ascontiguousarray([pack9(variants[i].P, *variants[i].roll) for i in i9])
         XP = np.ascontiguousarray([v.xp for v in variants])
         gust = getattr(self, "gust", None)
         G = gust if gust is not None else np.zeros((self.n, 3))
@@ -253,10 +260,20 @@ class Replay:
             b = min(b, stop)
             if wi > 0:
                 self._reanchor(X, out, variants, a)
-            o, k = self._k.replay_batch(X, ACT, self.U[a:b], bool(self.log.throttle), ENV,
-                                        np.ascontiguousarray(G[a:b]), PP, XP, self.h, self.sub)
-            out[:, a:b] = o
-            ok &= k
+            for idx, k9 in ((i8, False), (i9, True)):
+                if not len(idx):
+                    continue
+                Xs = np.ascontiguousarray(X[idx] if k9 else X[idx, :16])
+                As = np.ascontiguousarray(ACT[idx])
+                run = kernel9.replay_batch9 if k9 else self._k.replay_batch
+                o, k = run(Xs, As, self.U[a:b], bool(self.log.throttle),
+                           np.ascontiguousarray(ENV[idx]), np.ascontiguousarray(G[a:b]),
+                           PP9 if k9 else np.ascontiguousarray(PP[idx]),
+                           np.ascontiguousarray(XP[idx]), self.h, self.sub)
+                X[idx, :Xs.shape[1]] = Xs
+                ACT[idx] = As
+                out[idx, a:b] = o
+                ok[idx] &= k
         return out, ok
 
     def _reanchor(self, X, out, variants, i):
