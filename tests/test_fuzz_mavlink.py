@@ -497,6 +497,14 @@ def test_fuzz_without_autopilot(tmp_path):
     check(report)
 
 
+@pytest.mark.slow
+def test_fuzz_a_landed_vehicle(tmp_path):
+    """A stopped vehicle (the stand-in touches down at t = 2.5 s) goes on serving every protocol."""
+    report = run_fuzz(tmp_path / "vehicle.log", seed=9, variants=3, raw_variants=2,
+                      extra_args=("--sim", "ppg_sitl.testing.fakesim:create_sim", "--start-agl", "3"))
+    check(report)
+
+
 def test_raw_frames_are_what_pymavlink_parses():
     """The generator's raw frames are valid MAVLink 2 (else the fuzz would test only the CRC)."""
     rnd = random.Random(0)
