@@ -25,7 +25,7 @@ loop's zero is its shaped reference psi_r (below), which moves smoothly already.
 Anti-windup: conditional integration, i.e. the integrator stops whenever its actuator is
 saturated in the direction the error would push it further (thrust 0..AP_THR_MAX and the
 throttle 0..1, each brake 0..full travel); the heading error reaching the integrator is
-clipped to +-AP_HDG_EMAX.
+clipped to +-AP_HDG_EMAX, and the heading integrator holds while the heading reference slews.
 
 Outputs: thrust demand (N) -> throttle by inverting the motor's thrust curve at the estimated
 airspeed and the ISA density of the estimated altitude; deflections -> commands by the full
@@ -76,6 +76,10 @@ class Controller:
         #: overrides of AP_REF_TAU and AP_HDG_RFF (None: the gains' values)
         self._ref_tau_s = None if ref_tau_s is None else float(ref_tau_s)
         self._heading_rate_ff = None if heading_rate_ff is None else float(heading_rate_ff)
+        #: the heading integrator holds while the reference slews (the turn-rate feed-forward flies
+        #: the turn; the swing makes the turn run ahead of the reference and then stall, which an
+        #: integrating loop would carry on as an overshoot)
+        self.freeze_hdg_integrator_in_turns = True
         self.reset()
 
     @property
@@ -97,6 +101,7 @@ class Controller:
         self.psi_f = 0.0
         self.r_f1 = self.r_f = 0.0
         self.p_f = 0.0
+        self.rr_f1 = self.rr_f = 0.0
         self.psi_ref = 0.0  #: the heading reference after the turn-rate limit
         self.psi_ref_rate = 0.0
         self.thrust_N = 0.0
@@ -187,8 +192,11 @@ class Controller:
         e_p = wrap_pi(self.psi_ref - self.psi_f)
         emax = g.hdg_err_max
         e_pc = -emax if e_p < -emax else emax if e_p > emax else e_p
+        # the rate reference through the same two low-passes as the measured rate
+        self.rr_f1 += c * (r_ff - self.rr_f1)
+        self.rr_f += c * (self.rr_f1 - self.rr_f)
         dr = (self.heading_rate_ff * r_ff + self.i_hdg - g.hdg_kp * wrap_pi(self.psi_f - self.p_hdg)
-              - g.hdg_kd * (self.r_f - r_ff) - g.hdg_roll_damper * self.p_f)
+              - g.hdg_kd * (self.r_f - self.rr_f) - g.hdg_roll_damper * self.p_f)
         full = g.max_deflection
         # mixing: the difference (heading) has priority over the sum (speed): a brake that would
         # go below zero or beyond full travel shifts both, so delta_r survives as long as it fits
@@ -208,6 +216,8 @@ class Controller:
         if not ((de_eff < de - 1e-9 and push_u > 0.0) or (de_eff > de + 1e-9 and push_u < 0.0)):
             self.i_spd += push_u * dt
         push_p = g.hdg_ki * e_pc
+        if self.freeze_hdg_integrator_in_turns and abs(r_ff - r_sp) > 1e-3:
+            push_p = 0.0  # the reference is slewing: the feed-forward flies the turn
         if not ((dr_eff < dr - 1e-9 and push_p > 0.0) or (dr_eff > dr + 1e-9 and push_p < 0.0)):
             self.i_hdg += push_p * dt
         self.delta_e, self.delta_r = de_eff, dr_eff

@@ -43,14 +43,15 @@ def test_paper_scenario_calm(calm_run):
     assert abs(m["final_thrust_N"] / trim.thrust_N - 1.0) <= 0.05
     assert m["max_altitude_error_after_30s_m"] <= 1.0
     # regression bounds of the present loops (the targets are in the test below)
-    assert m["rms_speed_error_after_30s_m_s"] <= 0.25
-    assert m["rms_heading_error_after_30s_deg"] <= 10.0
+    assert m["rms_speed_error_after_30s_m_s"] <= 0.2
+    assert m["rms_heading_error_after_30s_deg"] <= 4.0
+    assert m["max_heading_error_after_30s_deg"] <= 8.0
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="the heading overshoots and settles to +-2 deg ~40 s after the step, not 30 s (the "
-                          "payload's lateral swing, ~9 s, lightly damped, limits the heading loop); u_c dips "
-                          "~0.3 m/s while the heading settles", strict=False)
+@pytest.mark.xfail(reason="after 30 s the heading is within ~4 deg (RMS ~2), not 2 deg (the payload's "
+                          "lateral swing, ~9 s period, lightly damped, limits the heading loop); u_c dips "
+                          "~0.25 m/s while the heading settles", strict=False)
 def test_paper_scenario_calm_heading_and_speed_targets(calm_run):
     m, rows = calm_run
     assert m["max_heading_error_after_30s_deg"] <= 2.0
