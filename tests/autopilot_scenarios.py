@@ -74,7 +74,7 @@ def fly_paper_scenario(gain_params=None, wind_m_s=0.0, turbulence=0.0, seed=1, e
     """Paper Fig. 9 on the Simulation: steady glide, then at ``engage_s`` hold the altitude, u_c =
     ``speed_m_s`` and turn by ``heading_change_rad``; the controller sees only the estimate.
     Returns (metrics dict from the truth, rows of (t since engage, altitude change m, heading error
-    deg, canopy u_c m/s, thrust N))."""
+    deg, canopy u_c m/s, thrust N, vertical wind m/s up))."""
     sim = make_sim(wind_m_s, turbulence, seed, start_agl_m=200.0, wind_from_deg=30.0)
     est = Estimator(None, origin=sim.home[:3])
     ctl = Controller(Gains.from_params(gain_params or {}))
@@ -99,7 +99,7 @@ def fly_paper_scenario(gain_params=None, wind_m_s=0.0, turbulence=0.0, seed=1, e
                 sim.actuators.command(cmd.brake_left, cmd.brake_right, cmd.throttle)
                 rows.append((sim.t - t_e, tr.alt_msl_m - h0,
                              math.degrees(wrap_pi(tr.euler_p[2] - psi0 - heading_change_rad)),
-                             canopy_air_forward_speed(tr), tr.thrust_N))
+                             canopy_air_forward_speed(tr), tr.thrust_N, -float(tr.wind_ned[2])))
         sim.step()
         k += 1
     a = np.array(rows)
@@ -115,5 +115,8 @@ def fly_paper_scenario(gain_params=None, wind_m_s=0.0, turbulence=0.0, seed=1, e
         "max_speed_error_after_30s_m_s": float(np.abs(a[late, 3] - speed_m_s).max()),
         "rms_speed_error_after_30s_m_s": float(np.sqrt(np.mean((a[late, 3] - speed_m_s) ** 2))),
         "rms_heading_error_after_30s_deg": float(np.sqrt(np.mean(a[late, 2] ** 2))),
+        "mean_vertical_wind_m_s": float(np.mean(a[:, 5])),
+        "min_vertical_wind_20s_mean_m_s": float(np.min(np.convolve(a[:, 5], np.ones(1000) / 1000, "valid")))
+        if len(a) > 1000 else float("nan"),
     }
     return metrics, a

@@ -59,7 +59,19 @@ def test_paper_scenario_calm_heading_and_speed_targets(calm_run):
 
 
 @pytest.mark.slow
+def test_paper_scenario_steady_wind():
+    # the loops fly through the air (heading, air-relative u_c) and the estimator takes the wind out
+    # of the GPS: 3 m/s of steady wind changes nothing that matters
+    m, rows = fly_paper_scenario(wind_m_s=3.0)
+    assert m["altitude_undershoot_m"] <= 2.4
+    assert m["rms_heading_error_after_30s_deg"] <= 4.0
+    assert m["rms_speed_error_after_30s_m_s"] <= 0.2
+
+
+@pytest.mark.slow
 def test_paper_scenario_wind_and_turbulence_bounds():
+    # moderate turbulence (sigma_w 1.5 m/s, vertical scale = height) brings downdrafts the motor cannot
+    # out-climb (seed 3: -2.4 m/s over 20 s, full throttle, ~48 m lost); the bounds are reported
     m, rows = fly_paper_scenario(wind_m_s=3.0, turbulence=MODERATE_SIGMA_W, seed=3)
     print(m)  # the error bounds in wind (reported)
     assert m["status"] == "flying"
