@@ -5,7 +5,8 @@
 Records the sensor samples of a ``--seconds`` flight (the paper scenario: steady glide, then the
 loops hold altitude, u_c = 8 m/s and a 90 deg turn), then replays them through a fresh
 estimator + controller and times each update pair (kernels loaded beforehand).  Prints the
-mean, median and 99th percentile per update, the estimator and controller separately, and the
+mean, median and 99th percentile per update, the estimator and controller separately, the
+per-sample best of ``--repeat`` replays (the cost without preemption on a loaded machine), and the
 Python reference loop time of this machine (to compare across loaded / idle machines).
 Target: <= 30 us mean at the control rate.  Also runs with NUMBA_DISABLE_JIT=1 (then slow).
 Not a test: no pass/fail.
@@ -91,11 +92,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--rate", type=float, default=50.0, help="control rate, Hz (default 50)")
+    ap.add_argument("--repeat", type=int, default=3, help="replays (the best per sample is printed too)")
     args = ap.parse_args()
     samples = record(args.seconds, args.rate)
     replay(samples[:200], args.rate)  # warm-up (kernels loaded, caches)
-    te, tc = replay(samples, args.rate)
+    runs = [replay(samples, args.rate) for _ in range(args.repeat)]
+    te, tc = runs[0]
     tot = te + tc
+    # per-sample best of the repeats: what an update costs when the core is not taken away
+    best = np.min([a + b for a, b in runs], axis=0)
     jit = "off (NUMBA_DISABLE_JIT=1)" if os.environ.get("NUMBA_DISABLE_JIT") == "1" else "on"
     try:
         load = os.getloadavg()[0]
@@ -106,6 +111,7 @@ def main() -> int:
     print(f"  estimator + controller: mean {tot.mean():.1f} us, median {np.median(tot):.1f} us, "
           f"p99 {np.percentile(tot, 99):.1f} us   (target <= 30 us mean)")
     print(f"  estimator: mean {te.mean():.1f} us; controller: mean {tc.mean():.1f} us")
+    print(f"  per-sample best of {args.repeat} replays: mean {best.mean():.1f} us, median {np.median(best):.1f} us")
     print(f"  python reference loop (sum(range(30))): {python_reference_us():.2f} us "
           "(~0.6 us on an idle 3 GHz core)")
     return 0
