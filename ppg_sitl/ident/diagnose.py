@@ -80,11 +80,25 @@ class Diagnosis:
     separating: str = ""
     best: Candidate | None = None
     series: dict = field(default_factory=dict)
+    twins: list = field(default_factory=list)  #: the candidates an ``ambiguous`` cause names
 
     def to_json(self) -> dict:
-        return {"cause": self.cause, "candidates": [c.summary() for c in self.candidates],
-                "parameters": self.parameters, "gain": self.gain, "overlay": self.overlay,
-                "notes": self.notes, **({"separating": self.separating} if self.separating else {})}
+        """The ``--json`` document (non-finite numbers as null, so it stays valid JSON)."""
+        return _finite({"cause": self.cause, "candidates": [c.summary() for c in self.candidates],
+                        "parameters": self.parameters, "gain": self.gain, "overlay": self.overlay,
+                        "notes": self.notes,
+                        **({"ambiguous_between": self.twins} if self.twins else {}),
+                        **({"separating": self.separating} if self.separating else {})})
+
+
+def _finite(x):
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
 
 
 class _Data:
@@ -373,7 +387,7 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
             c.note = f"{len(p.flat)} flat direction(s) in the parameters"
         cands.append(c)
     cands.sort(key=lambda c: -c.score)
-    cause, separating = "none", ""
+    cause, separating, twin_names = "none", "", []
     best = cands[0] if cands and cands[0].strong else None
     if cands and not cands[0].strong and cands[0].score > SCORE_MIN:
         c = cands[0]
@@ -388,6 +402,7 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
                  < SCORE_MIN + k_ln * (len(c.x) + len(best.x))]
         if twins:
             cause = "ambiguous"
+            twin_names = [best.name] + [c.name for c in twins]
             names = ", ".join([best.name] + [c.name for c in twins])
             by_name = {e.name: e for e in effs}
             sep = [_separating_channel(data, best, c, by_name) for c in twins]
@@ -444,4 +459,4 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
     if cause == "turbulence":
         params = {p: {"value": float(v), "sigma": float(sg)} for p, v, sg in zip(turb.params, turb.x, turb.sigma)}
     return Diagnosis(cause, cands, params, gain, stats_before, stats_after, notes, J0, n_held,
-                     separating=separating, best=show, series=series)
+                     separating=separating, best=show, series=series, twins=twin_names)

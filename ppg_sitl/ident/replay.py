@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 
 import numpy as np
 
@@ -289,7 +290,9 @@ class Replay:
             if ch == "yaw":
                 e = wrap(e)
             ok = np.isfinite(y[a:i])
-            errs[ch] = np.nanmean(e[:, ok], axis=1)
+            with warnings.catch_warnings():  # a variant that left the domain has no error: NaN
+                warnings.simplefilter("ignore", RuntimeWarning)
+                errs[ch] = np.nanmean(e[:, ok], axis=1)
         for c, v in enumerate(variants):
             if not np.all(np.isfinite(X[c])):
                 continue
