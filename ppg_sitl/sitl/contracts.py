@@ -136,6 +136,9 @@ class WindControl(Protocol):
 
     def add_gust(self, t_start: float, duration_s: float, peak_ned) -> None: ...
 
+    def change_steady(self, t_s: float, ramp_s: float, speed_m_s: float | None = None,
+                      from_deg: float | None = None, vertical_m_s: float | None = None) -> None: ...
+
 
 @runtime_checkable
 class SimulatedVehicle(Protocol):

@@ -21,7 +21,7 @@ import time
 
 from ppg_sitl.sitl.mavlink.dialect import mavlink, new_codec
 from ppg_sitl.sitl.mavlink.endpoint import UdpEndpoint
-from ppg_sitl.sitl.mavlink.fastpack import Frame
+from ppg_sitl.sitl.mavlink.fastpack import Frame, packable
 from ppg_sitl.sitl.mavlink.ftp import ftp_nak
 from ppg_sitl.sitl.mavlink.signing import Signing
 
@@ -53,6 +53,7 @@ class Links:
         signing state."""
         if self.signing.enabled:
             codec = self.codec
+            packable(msg)  # pymavlink's packer raises on a value that does not fit its field
 
             def pack(seq):
                 codec.seq = seq

@@ -244,7 +244,8 @@ class VehicleTelemetry:
             return None
         w = [fin(x) for x in n.wind_ned_m_s.tolist()]
         s = fin(n.wind_sigma_m_s) if math.isfinite(n.wind_sigma_m_s) else math.nan
-        return M.MAVLink_wind_cov_message(int(self.p.t * 1e6), w[0], w[1], w[2], s * s, math.nan,
+        # var_horiz is a 1-sigma figure in m/s (common.xml), not a variance
+        return M.MAVLink_wind_cov_message(int(self.p.t * 1e6), w[0], w[1], w[2], s, math.nan,
                                           fin(n.alt_msl_m), fin(n.pos_sigma_m), 0.0)  # 0 = unknown
 
     # --- flight state -------------------------------------------------------------
