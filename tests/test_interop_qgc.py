@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 import socket
+import threading
 import time
 from pathlib import Path
 
@@ -52,15 +53,23 @@ class QgcLike:
         self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
         self.mav = self.conn.mav
         self._hb = 0.0
+        self._stop = threading.Event()
+        threading.Thread(target=self._heartbeats, daemon=True).start()
+
+    def _heartbeats(self):
+        """QGC's 1 Hz GCS heartbeat, whatever the test is doing (else the GCS-loss failsafe)."""
+        while not self._stop.wait(1.0):
+            if self.conn.target_system:
+                try:
+                    self.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
+                                            M.MAV_STATE_ACTIVE)
+                except OSError:
+                    return
 
     def recv(self, types, timeout: float, cond=None):
         types = [types] if isinstance(types, str) else list(types)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            now = time.monotonic()
-            if now >= self._hb and self.conn.target_system:
-                self._hb = now + 1.0
-                self.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE)
             m = self.conn.recv_match(type=types, blocking=True, timeout=0.2)
             if m is not None and m.get_srcSystem() == 1 and (cond is None or cond(m)):
                 return m
@@ -129,6 +138,8 @@ class QgcLike:
         return out
 
     def close(self):
+        self._stop.set()
+        time.sleep(0.1)
         self.conn.close()
 
 
@@ -221,8 +232,12 @@ def fly_plan_with_pymavlink(plan_path: Path, port: int, timeout: float = 600.0) 
         last = len(items) - 1
         reached = []
         deadline = time.monotonic() + timeout
+        hb = 0.0
         while time.monotonic() < deadline:
-            m = conn.recv_match(type=["MISSION_ITEM_REACHED", "HEARTBEAT"], blocking=True, timeout=1)
+            if time.monotonic() >= hb:  # a GCS heartbeat once a second (the link-loss failsafe)
+                hb = time.monotonic() + 1.0
+                conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE)
+            m = conn.recv_match(type=["MISSION_ITEM_REACHED", "HEARTBEAT"], blocking=True, timeout=0.5)
             if m is not None and m.get_type() == "MISSION_ITEM_REACHED":
                 reached.append(m.seq)
                 if m.seq == last:
