@@ -164,11 +164,10 @@ def cmd_simulate(args) -> int:
     elif args.maneuver not in openloop.MANEUVERS:
         raise CliError(f"unknown manoeuvre {args.maneuver!r} (known: {', '.join(openloop.MANEUVERS)})")
     try:
-        names, rows = openloop.simulate(model, args.duration, args.maneuver, inputs,
-                                        output_rate_hz=args.rate, alt_msl_m=args.alt)
+        names, rows = openloop.simulate_to_csv(args.out, model, args.duration, args.maneuver, inputs,
+                                               output_rate_hz=args.rate, alt_msl_m=args.alt)
     except RuntimeError as exc:
         raise CliError(str(exc)) from None
-    openloop.write_csv(args.out, names, rows)
     print(f"wrote {args.out} ({len(rows)} rows, {len(names)} columns)")
     if args.plot:
         openloop.plot(args.plot, names, rows, title=f"{model.vehicle.name}: "

@@ -11,17 +11,19 @@ paper compares these with flight data in Figs. 3-5).
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
-from ppg_sitl.analysis.linear import canopy_to_payload
 from ppg_sitl.analysis.trim import trim_glide
-from ppg_sitl.model.frames import C_bn, T_pc
-from ppg_sitl.model.integrate import rk4_step
+from ppg_sitl.model import dynamics9 as d9
+from ppg_sitl.model.frames import C_bn, T_pc, T_pc_t, euler_from_C_bn_t, m_v
+from ppg_sitl.model.integrate import rk4_step_into, rk4_work
 from ppg_sitl.model.model import Model
 from ppg_sitl.model.packing import G0, L_C, L_P
-from ppg_sitl.model.payload import payload_acceleration, payload_kinematics
+from ppg_sitl.model.payload import payload_acceleration_t, payload_kinematics_t
 
 AMPLITUDE = 0.1   # brake deflection of the built-in manoeuvres
 START_S = 2.0
@@ -33,6 +35,29 @@ MANEUVERS = {
     "left-step": "left brake 0.1 from t = 2 s",
     "none": "no input: the trim itself",
 }
+
+
+def maneuver_input_array(name: str, t: np.ndarray) -> np.ndarray:
+    """:func:`maneuver_inputs` at every time of ``t`` at once, (len(t), 3)."""
+    t = np.asarray(t, float)
+    a, s = AMPLITUDE, START_S
+    U = np.zeros((len(t), 3))
+    if name == "collective-impulse":
+        on = (s <= t) & (t < s + 0.5)
+        U[:, 1] = a * on
+        U[:, 2] = a * on
+    elif name == "differential-impulse":
+        U[:, 2] = a * ((s <= t) & (t < s + 0.5))
+    elif name == "differential-wave":
+        inside = (s <= t) & (t < s + 12.0)
+        right = ((t - s) % 4.0) < 2.0
+        U[:, 1] = np.where(inside & ~right, a, 0.0)
+        U[:, 2] = np.where(inside & right, a, 0.0)
+    elif name == "left-step":
+        U[:, 1] = a * (t >= s)
+    elif name != "none":
+        raise ValueError(f"unknown manoeuvre {name!r} (known: {', '.join(MANEUVERS)})")
+    return U
 
 
 def maneuver_inputs(name: str, t: float) -> tuple[float, float, float]:
@@ -79,9 +104,26 @@ def read_input_csv(path: str | Path):
     return data
 
 
+COLUMNS = ["t", "thrust_N", "delta_left", "delta_right", "u_c", "v_c", "w_c", "p_c", "q_c", "r_c",
+           "q_pc", "r_pc", "theta_pc", "psi_pc", "phi_c", "theta_c", "psi_c", "x_n", "y_e", "z_d",
+           "phi_p", "theta_p", "psi_p", "acc_x_p", "acc_y_p", "acc_z_p", "gyro_x_p", "gyro_y_p",
+           "gyro_z_p"]
+#: appended when the vehicle has a relative-roll joint (extensions k_roll > 0: the 9-DOF model)
+COLUMNS9 = ["p_pc", "phi_pc"]
+
+
 def simulate(model: Model, duration_s: float, maneuver: str = "differential-impulse", inputs=None,
-             output_rate_hz: float = 50.0, alt_msl_m: float = 1000.0):
-    """Run open loop from the steady glide. Returns (column names, rows array)."""
+             output_rate_hz: float = 50.0, alt_msl_m: float = 1000.0, sink=None):
+    """Run open loop from the steady glide. Returns (column names, rows array).
+
+    ``sink(names, rows_block)``, if given, receives the rows block by block as they are
+    computed (the first call with no rows): :func:`simulate_to_csv` writes them meanwhile.
+
+    The inputs of every physics step are built first (vectorised); the steps, the actuator
+    lags, the thrust-line loads and the output rows then run in one compiled loop
+    (:func:`_run`).  A vehicle whose extensions give a relative-roll joint (``k_roll`` > 0)
+    flies the 9-DOF model of :mod:`ppg_sitl.model.dynamics9`.
+    """
     ext = model.vehicle.extensions
     wind = np.array([ext.wind_n_m_s, ext.wind_e_m_s, ext.wind_d_m_s], float)
     trim = trim_glide(model, alt_msl_m=alt_msl_m)
@@ -89,47 +131,142 @@ def simulate(model: Model, duration_s: float, maneuver: str = "differential-impu
     X[0:3] += C_bn(X[10], X[11], X[12]) @ wind  # the glide is air-relative; the state is inertial
     env = model.env(alt_msl_m, wind_ned=wind)
     dt = model.dt
-    imu_rot = C_bn(*np.radians(ext.imu_misalignment_deg))
-    gyro_bias, acc_bias = np.array(ext.gyro_bias_rad_s, float), np.array(ext.acc_bias_m_s2, float)
-    extra = model.extra.copy()
-    applied = None  # inputs after the extensions' first-order lags
     n = int(round(duration_s / dt))
     every = max(1, int(round(1.0 / (output_rate_hz * dt))))
-    l_c, l_p = model.P[L_C], model.P[L_P]
-    names = (["t", "thrust_N", "delta_left", "delta_right", "u_c", "v_c", "w_c", "p_c", "q_c", "r_c",
-              "q_pc", "r_pc", "theta_pc", "psi_pc", "phi_c", "theta_c", "psi_c", "x_n", "y_e", "z_d",
-              "phi_p", "theta_p", "psi_p", "acc_x_p", "acc_y_p", "acc_z_p", "gyro_x_p", "gyro_y_p",
-              "gyro_z_p"])
-    rows = []
+    t = np.arange(n + 1) * dt
+    if inputs is None:
+        U = maneuver_input_array(maneuver, t)
+    else:
+        idx = np.maximum(0, np.searchsorted(inputs[:, 0], t, side="right") - 1)
+        U = np.ascontiguousarray(inputs[idx, 1:4], dtype=float)
+    k_roll = float(getattr(ext, "k_roll", 0.0) or 0.0)
+    nine = k_roll > 0.0
+    P = d9.pack9(model.P, k_roll, float(getattr(ext, "c_roll", 0.0) or 0.0)) if nine else model.P
+    X0 = d9.state9(X) if nine else X
+    lags = np.array([ext.motor_tau_s, ext.brake_tau_s, ext.brake_tau_s], float)
+    thr = np.array([ext.thrust_offset_m, math.radians(ext.thrust_angle_deg)], float)
+    imu_rot = C_bn(*np.radians(ext.imu_misalignment_deg))
+    bias = np.concatenate([np.array(ext.acc_bias_m_s2, float), np.array(ext.gyro_bias_rad_s, float)])
+    n_rows = n // every + 1
+    names = COLUMNS + (COLUMNS9 if nine else [])
+    rows = np.empty((n_rows, len(names)))
+    P = np.ascontiguousarray(P)
+    base = np.ascontiguousarray(model.extra, float)
+    applied = U[0].copy()
+    extra = base.copy()
+    # in blocks of whole output intervals; while the compiled loop (no GIL) runs block k + 1 in a
+    # worker thread, ``sink`` (the CSV writer) formats block k
+    block = every * max(1, CHUNK_STEPS // every)
+    spans = [(a, min(a + block, n + 1)) for a in range(0, n + 1, block)]
 
-    def u_at(t):
-        if inputs is None:
-            return np.array(maneuver_inputs(maneuver, t))
-        i = max(0, int(np.searchsorted(inputs[:, 0], t, side="right")) - 1)
-        return inputs[i, 1:4].copy()
+    def run(a, b):
+        code = _run(X0, U, t, env, P, base, dt, every, lags, thr, imu_rot, bias, nine, rows,
+                    a, b, n, applied, extra)
+        if code >= 0:
+            raise RuntimeError(f"simulation left the model's domain at t = {t[code]:.2f} s")
+        return (a + every - 1) // every, (b + every - 1) // every
 
-    for i in range(n + 1):
-        t = i * dt
-        u = u_at(t)
-        if ext.brake_tau_s > 0 or ext.motor_tau_s > 0:
-            applied = u.copy() if applied is None else applied
-            for j, tau in ((0, ext.motor_tau_s), (1, ext.brake_tau_s), (2, ext.brake_tau_s)):
-                applied[j] = u[j] if tau <= 0 else applied[j] + (u[j] - applied[j]) * (1 - np.exp(-dt / tau))
-            u = applied.copy()
-        if ext.thrust_offset_m or ext.thrust_angle_deg:
-            extra = model.extra + _thrust_line_loads(X, u[0], ext.thrust_offset_m, ext.thrust_angle_deg)
+    if sink is None:
+        for a, b in spans:
+            run(a, b)
+        return names, rows
+    from concurrent.futures import ThreadPoolExecutor
+
+    sink(names, rows[:0])
+    with ThreadPoolExecutor(1) as pool:
+        fut = pool.submit(run, *spans[0])
+        for k in range(len(spans)):
+            r0, r1 = fut.result()
+            if k + 1 < len(spans):
+                fut = pool.submit(run, *spans[k + 1])
+            sink(names, rows[r0:r1])
+    return names, rows
+
+
+CHUNK_STEPS = 16384  #: physics steps per block of simulate's compiled loop
+
+
+@njit(cache=True)
+def _thrust_loads_into(X, F, offset, angle, base, extra):
+    """``base`` plus the loads of :func:`_thrust_line_loads` into ``extra``."""
+    ca, sa = math.cos(angle), math.sin(angle)
+    d = m_v(T_pc_t(X[8], X[9]), (F * (ca - 1.0), 0.0, -F * sa))
+    for j in range(12):
+        extra[j] = base[j]
+    extra[6] += d[0]
+    extra[7] += d[1]
+    extra[8] += d[2]
+    extra[10] += offset * F * ca
+
+
+@njit(cache=True)
+def _row(X, u, env, P, extra, t, imu_rot, bias, nine, o, row):
+    """One output row: t, u, the state, payload Euler angles, specific force, angular rate."""
+    row[0] = t
+    for j in range(3):
+        row[1 + j] = u[j]
+    for j in range(16):
+        row[4 + j] = X[j]
+    if nine:
+        d9.payload_outputs9(X, u, env, P, extra, o)
+        row[29] = X[d9.IPPC]
+        row[30] = X[d9.IPHPC]
+        e = (o[6], o[7], o[8])
+        f = (o[3], o[4], o[5])
+        w = (o[0], o[1], o[2])
+    else:
+        l_c, l_p = P[L_C], P[L_P]
+        a = payload_acceleration_t(X, u, env, P, extra, l_c, l_p)
+        _, _, C_pn, w, _ = payload_kinematics_t(X, l_c, l_p)
+        f = m_v(C_pn, (a[0], a[1], a[2] - G0))
+        e = euler_from_C_bn_t(C_pn)
+    for j in range(3):
+        row[20 + j] = e[j]
+        row[23 + j] = (imu_rot[j, 0] * f[0] + imu_rot[j, 1] * f[1] + imu_rot[j, 2] * f[2]) + bias[j]
+        row[26 + j] = (imu_rot[j, 0] * w[0] + imu_rot[j, 1] * w[1] + imu_rot[j, 2] * w[2]) \
+            + bias[3 + j]
+
+
+@njit(cache=True, nogil=True)
+def _run(X, U, t, env, P, base_extra, dt, every, lags, thr, imu_rot, bias, nine, rows, i0, i1, n,
+         applied, extra):
+    """Steps i0 .. i1 - 1 of the open-loop run (of n), compiled: returns -1, or the step at
+    which the state stopped being finite.  ``rows`` receives every ``every``-th step's output
+    row; X, ``applied`` (the lagged inputs) and ``extra`` carry over between calls."""
+    work = rk4_work()
+    work9 = d9.work9()
+    u = np.empty(3)
+    o = np.empty(16)
+    lagged = lags[0] > 0.0 or lags[1] > 0.0
+    thrust_line = thr[0] != 0.0 or thr[1] != 0.0
+    gain = np.empty(3)
+    for j in range(3):
+        gain[j] = 1.0 - math.exp(-dt / lags[j]) if lags[j] > 0.0 else 1.0
+    r = (i0 + every - 1) // every
+    for i in range(i0, i1):
+        for j in range(3):
+            u[j] = U[i, j]
+        if lagged:
+            for j in range(3):
+                if lags[j] <= 0.0:
+                    applied[j] = u[j]
+                else:
+                    applied[j] = applied[j] + (u[j] - applied[j]) * gain[j]
+                u[j] = applied[j]
+        if thrust_line:
+            _thrust_loads_into(X, u[0], thr[0], thr[1], base_extra, extra)
         if i % every == 0:
-            acc = payload_acceleration(X, u, env, model.P, extra, l_c, l_p)
-            _, _, C_pn, w_p, _, _ = payload_kinematics(X, l_c, l_p)
-            sf = imu_rot @ (C_pn @ (acc - np.array([0.0, 0.0, G0]))) + acc_bias
-            w_p = imu_rot @ w_p + gyro_bias
-            eul = canopy_to_payload(X[0:13], l_c, l_p)[10:13]
-            rows.append(np.concatenate([[t], u, X, eul, sf, w_p]))
+            _row(X, u, env, P, extra, t[i], imu_rot, bias, nine, o, rows[r])
+            r += 1
         if i < n:
-            X = rk4_step(X, u, env, model.P, extra, dt)
-            if not np.all(np.isfinite(X)):
-                raise RuntimeError(f"simulation left the model's domain at t = {t:.2f} s")
-    return names, np.array(rows)
+            if nine:
+                d9.rk4_step9_into(X, u, env, P, extra, dt, X, work9)
+            else:
+                rk4_step_into(X, u, env, P, extra, dt, X, work)
+            for j in range(X.shape[0]):
+                if not math.isfinite(X[j]):
+                    return i
+    return -1
 
 
 def _thrust_line_loads(X, thrust_N, offset_m, angle_deg) -> np.ndarray:
@@ -142,12 +279,36 @@ def _thrust_line_loads(X, thrust_N, offset_m, angle_deg) -> np.ndarray:
     return out
 
 
+def simulate_to_csv(path: str | Path, model: Model, duration_s: float, *args, **kwargs):
+    """:func:`simulate` writing :func:`write_csv`'s file while it runs. Returns (names, rows)."""
+    path = Path(path)
+    with path.open("w", newline="") as fh:
+        def sink(names, block):
+            if not len(block):
+                csv.writer(fh).writerow(names)
+            else:
+                _write_rows(fh, block)
+
+        try:
+            return simulate(model, duration_s, *args, sink=sink, **kwargs)
+        except BaseException:
+            fh.close()
+            path.unlink(missing_ok=True)
+            raise
+
+
+def _write_rows(fh, rows) -> None:
+    fmt = ",".join(["%.9g"] * rows.shape[1]) + "\r\n"
+    fh.write("".join(fmt % tuple(r) for r in rows.tolist()))
+
+
 def write_csv(path: str | Path, names, rows) -> None:
+    """The rows as CSV, 9 significant digits (what csv.writer with f"{v:.9g}" writes, CRLF)."""
+    rows = np.asarray(rows, float)
     with Path(path).open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(names)
-        for r in rows:
-            w.writerow([f"{v:.9g}" for v in r])
+        csv.writer(fh).writerow(names)
+        if len(rows):
+            _write_rows(fh, rows)
 
 
 def plot(path: str | Path, names, rows, title: str = "") -> None:

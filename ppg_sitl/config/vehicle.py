@@ -208,6 +208,10 @@ class Extensions:
     acc_bias_m_s2: tuple[float, float, float] = param((0.0, 0.0, 0.0), unit="m/s^2")
     imu_misalignment_deg: tuple[float, float, float] = param(
         (0.0, 0.0, 0.0), unit="deg", doc="IMU axes rotated from the payload axes (roll, pitch, yaw)")
+    k_roll: float = param(0.0, min=0, unit="N m/rad",
+                          doc="canopy-payload relative-roll spring (0: rigid roll, the 8-DOF model; "
+                              "> 0: the 9-DOF model of ppg_sitl.model.dynamics9)")
+    c_roll: float = param(0.0, min=0, unit="N m s/rad", doc="relative-roll damper (with k_roll)")
 
     def active(self) -> bool:
         flat = []

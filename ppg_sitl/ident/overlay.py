@@ -38,6 +38,12 @@ def overlay_mapping(vehicle, effect: str, values: dict[str, float]) -> dict:
                          "payload_inertia": {"xx": J.xx * s, "yy": J.yy * s, "zz": J.zz * s, "xz": J.xz * s}}}
     if effect == "line_twist":
         return {"joints": {"k": v["k"], "c": v["c"]}}
+    if effect == "relative_roll":  # (a joint at least K_ROLL_RIGID stiff is the rigid 8-DOF roll)
+        from ppg_sitl.ident.effects import K_ROLL_RIGID
+
+        rigid = v["k_roll"] >= K_ROLL_RIGID
+        return {"extensions": {"k_roll": 0.0 if rigid else v["k_roll"],
+                               "c_roll": 0.0 if rigid else max(v["c_roll"], 0.0)}}
     if effect == "apparent_mass":
         am = vehicle.apparent_mass
         return {"apparent_mass": {"scale_translation": [x * v["scale"] for x in am.scale_translation],

@@ -73,6 +73,10 @@ from ppg_sitl.sim.sensors import SensorSuite
 from ppg_sitl.sim.truth import Truth
 
 
+class UnsupportedVehicle(ValueError):
+    """A valid vehicle the simulation cannot fly (e.g. the 9-DOF relative-roll model)."""
+
+
 class Simulation:
     """The simulated vehicle in its world.
 
@@ -95,6 +99,11 @@ class Simulation:
 
     def __init__(self, vehicle: Vehicle, home=DEFAULT_HOME, start_agl_m: float = 150.0, seed: int = 0,
                  wind: WindField | None = None):
+        if vehicle.extensions.k_roll > 0:
+            raise UnsupportedVehicle(
+                f"{vehicle.name}: extensions.k_roll = {vehicle.extensions.k_roll:g} asks for the 9-DOF "
+                "relative-roll model, which the SITL stepper does not have yet (it is 8-DOF); "
+                "fly it open loop with `ppg-sitl simulate --vehicle`, or set k_roll to 0")
         self.vehicle = vehicle
         self.model = Model(vehicle)
         self.dt = 1.0 / vehicle.simulation.physics_rate_hz

@@ -126,12 +126,13 @@ def run_main(args) -> int:
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     from ppg_sitl.config.schema import SchemaError
+    from ppg_sitl.sim.simulation import UnsupportedVehicle
     from ppg_sitl.sitl.process import SitlConfigError, VehicleProcess
 
     cfg = config_from_args(args)
     try:
         proc = VehicleProcess(cfg)
-    except (SchemaError, SitlConfigError) as exc:
+    except (SchemaError, SitlConfigError, UnsupportedVehicle) as exc:
         raise CliError(str(exc)) from None
     except OSError as exc:
         print(f"ppg-sitl run: {exc}", file=sys.stderr)
