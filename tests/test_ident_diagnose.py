@@ -146,3 +146,19 @@ def test_log_from_simulate_with_a_changed_vehicle_and_added_noise(model, tmp_pat
     assert d.cause == "line_twist", [(c.name, c.score) for c in d.candidates]
     for p, v in (("k", 0.07), ("c", 3.0)):
         assert abs(d.parameters[p]["value"] - v) <= Z_MAX * d.parameters[p]["sigma"], (p, d.parameters[p])
+
+
+def test_a_gap_splits_the_log_and_both_segments_are_used(model, tmp_path):
+    s = synthesize(model, "wind", {"wind_n_m_s": -2.0, "wind_e_m_s": 3.0}, duration_s=60.0, seed=4)
+    L = s.log
+    keep = (L.t < 29.0) | (L.t > 31.0)
+    p = tmp_path / "gap.csv"
+    write_csv(p, L.t[keep], L.inputs[keep], {c: v[keep] for c, v in L.channels.items()})
+    log = read_csv(p)
+    assert len(log.segments) == 2
+    d = diagnose(model, log)
+    assert d.cause == "wind"
+    # the second segment starts mid-flight: its initial state is fitted (nominal model, IMU and
+    # attitude), which leaves a bias of a few sigma; 10 % here
+    assert d.parameters["wind_n_m_s"]["value"] == pytest.approx(-2.0, abs=0.2)
+    assert d.parameters["wind_e_m_s"]["value"] == pytest.approx(3.0, abs=0.3)

@@ -26,7 +26,7 @@ from ppg_sitl.ident import effects as fx
 from ppg_sitl.ident import stats
 from ppg_sitl.ident.fit import Problem, fit_batch
 from ppg_sitl.ident.logs import Log
-from ppg_sitl.ident.replay import ANCHORED, KCOL, Replay
+from ppg_sitl.ident.replay import ANCHORED, KCOL, Replay, fit_initial
 
 TRAIN_FRACTION = 0.6
 SCORE_MIN = 30.0
@@ -34,6 +34,8 @@ SIG_MIN = 4.0
 SIGNATURE_SHARE = 0.5
 BAD_RESIDUAL = 1e3
 GRID_S = 30.0
+#: channels the initial state of a segment after a gap is fitted in (a steady wind leaves them alone)
+IC_CHANNELS = ("gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z", "roll", "pitch", "yaw")
 
 
 @dataclass
@@ -117,7 +119,16 @@ class _Data:
             self.train.append(m)
             self.held.append(~m)
         self.nominal = fx.nominal_variant(model, log.brake_rate)
+        # a segment after a gap starts mid-flight: fit its initial state (nominal model, first seconds)
+        for rp in self.reps[1:]:
+            fit_initial(rp, self.nominal, self._weighted_prefix)
         self.nominal_out = [rp.run([self.nominal])[0][0] for rp in self.reps]
+
+    def _weighted_prefix(self, rp, out_c, stop):
+        r = rp.residual(rp.predict(out_c, self.nominal))[:stop] / rp.sigma
+        w = np.clip(np.where(np.isfinite(r), r, BAD_RESIDUAL), -BAD_RESIDUAL, BAD_RESIDUAL)
+        keep = [j for j, c in enumerate(rp.channels) if c in IC_CHANNELS]
+        return w[:, keep].T[rp.mask[:stop, keep].T]
 
     def residuals(self, outs, variant):
         return [rp.residual(rp.predict(o, variant)) for rp, o in zip(self.reps, outs)]

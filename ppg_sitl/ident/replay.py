@@ -97,6 +97,7 @@ class Replay:
             self.windows[-1] = (self.windows[-1][0], self.n)
         self.rho_env = model.env(log.alt0_m)
         self._trim_cache: dict = {}
+        self.dX0 = None  #: fitted deviation of the initial state from the trim (fit_initial)
 
     # --- initial condition ----------------------------------------------------------
     def _measured(self, ch, i, span=50):
@@ -195,9 +196,14 @@ class Replay:
                 self._trim_cache[key] = (9.5, 0.26, 0.06, -0.08)
         return self._trim_cache[key]
 
-    def initial_state(self, v: Variant):
+    def initial_state(self, v: Variant, dX=None):
+        """Initial (state, actuators) of a variant; ``dX`` (or the segment's fitted :attr:`dX0`)
+        is a deviation of the first 12 states from the variant's trim (see :func:`fit_initial`)."""
         X, thrust = self._trim(v)
         X = X.copy()
+        dX = self.dX0 if dX is None else dX
+        if dX is not None:
+            X[0:12] += dX
         yaw = self._initial_yaw()
         if yaw is None:
             vn, ve = self._measured("vn", 0), self._measured("ve", 0)
@@ -208,8 +214,8 @@ class Replay:
         X[12] = wrap(yaw - yaw_p0)
         C = C_bn(X[10], X[11], X[12])
         v_air_ned = C.T @ X[0:3]
-        X[0:3] = X[0:3] + C @ v.wind
-        meas = self._initial_velocity()
+        X[0:3] = X[0:3] + C @ v.wind  # (a fitted deviation is air-relative: see fit_initial)
+        meas = self._initial_velocity() if dX is None else None
         if meas is not None:
             # a log need not start in equilibrium with the wind (a simulator started from a
             # still-air trim, a gust): where the measured ground velocity is far from this
@@ -230,14 +236,15 @@ class Replay:
         return X, act
 
     # --- replay ---------------------------------------------------------------------
-    def run(self, variants: list[Variant], stop: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def run(self, variants: list[Variant], stop: int | None = None,
+            dX: list | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Kernel outputs (N, n, 16) of each variant along the segment (NaN from row ``stop`` on,
-        if given), and ok (N,)."""
+        if given), and ok (N,); ``dX``: each variant's initial deviation (default :attr:`dX0`)."""
         N = len(variants)
         X = np.zeros((N, 18))  # 16: 8-DOF; 18: 9-DOF relative-roll variants (v.roll set)
         ACT = np.empty((N, 3))
         for i, v in enumerate(variants):
-            X[i, :16], ACT[i] = self.initial_state(v)
+            X[i, :16], ACT[i] = self.initial_state(v, None if dX is None else dX[i])
         i9 = np.array([i for i, v in enumerate(variants) if v.roll is not None], int)
         i8 = np.array([i for i, v in enumerate(variants) if v.roll is None], int)
         ENV = np.tile(self.rho_env, (N, 1))
@@ -357,3 +364,28 @@ class Replay:
 def _payload_yaw(X, l_c, l_p) -> float:
     C_pn = payload_kinematics(X, l_c, l_p)[2]
     return math.atan2(C_pn[0, 1], C_pn[0, 0])
+
+
+#: initial-state deviations fitted for a segment that starts mid-flight (after a gap): V_c (3),
+#: omega_c (3), q_pc, r_pc, theta_pc, psi_pc, phi_c, theta_c; their typical scales
+IC_SCALE = np.array([1.0, 1.0, 1.0, 0.2, 0.2, 0.2, 0.3, 0.5, 0.1, 0.2, 0.2, 0.1])
+IC_FIT_S = 8.0
+
+
+def fit_initial(rp: Replay, variant: Variant, weighted, max_iter: int = 8) -> np.ndarray:
+    """Fit the segment's initial deviation from the trim with the nominal model on its first
+    IC_FIT_S (``weighted(rp, out) -> residual vector`` on those rows, in channels a steady wind
+    does not change: IMU and attitude, so the deviation is air-relative); stored in ``rp.dX0``."""
+    from ppg_sitl.ident.fit import Problem, fit_batch
+
+    stop = min(rp.n, int(round(IC_FIT_S / rp.dt)))
+    p = Problem("initial", np.zeros(12), -10 * IC_SCALE, 10 * IC_SCALE, 1e-4 * IC_SCALE, np.zeros(12),
+                IC_SCALE)
+
+    def evaluate(points):
+        out, _ = rp.run([variant] * len(points), stop=stop, dX=[x for _, x in points])
+        return [weighted(rp, o, stop) for o in out]
+
+    fit_batch([p], evaluate, max_iter=max_iter)
+    rp.dX0 = p.x
+    return p.x
