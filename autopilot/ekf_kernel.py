@@ -301,15 +301,24 @@ def imu_step(x, P, dx, gyro, accel, gyro_prev, accel_prev, dt, mag_b, baro_d, u_
     """One filter step at an IMU sample: predict, then magnetometer, barometer, pitot and
     side-slip rows, then inject.  ``baro_d`` is the baro down position (NaN: none),
     ``u_pitot`` the pitot airspeed (below prm[K_VMIN]: not used).  Returns the NED specific
-    force of the step."""
+    force of the step and a status: 0 used, 1 rejected (a non-finite gyro or accelerometer
+    sample: nothing changed), 2 reverted (the step left a non-finite state: x and P are restored).
+    A non-finite magnetometer, barometer or pitot reading only drops its own row."""
+    s_in = 0.0
+    for k in range(3):
+        s_in += gyro[k] + accel[k] + gyro_prev[k] + accel_prev[k]
+    if not math.isfinite(s_in) or not math.isfinite(dt):
+        return np.zeros(3), 1
+    x0 = x.copy()
+    P0 = P.copy()
     f_n = predict(x, P, gyro, accel, gyro_prev, accel_prev, dt, prm[K_QACC], prm[K_QGYR], prm[K_QBG],
                   prm[K_QWIND])
     mn = math.sqrt(mag_b[0] ** 2 + mag_b[1] ** 2 + mag_b[2] ** 2)
-    if mn > 1e-6:
+    if 1e-6 < mn < 1e6:
         mag_rows(x, P, dx, mag_b / mn, prm[K_MREF:K_MREF + 3], prm[K_RMAG], prm[K_GATE])
-    if baro_d == baro_d:
+    if -1e6 < baro_d < 1e6:
         height_row(P, dx, baro_d - x[IP + 2], prm[K_RBARO])
-    if u_pitot > prm[K_VMIN]:
+    if prm[K_VMIN] < u_pitot < 1e3:
         # side-slip reference: the canopy skids out of a turn, ~ K V r (fit over the model's turn trims)
         R = dcm(x[IQ:IQ + 4])
         w = gyro - x[IBG:IBG + 3]
@@ -323,7 +332,17 @@ def imu_step(x, P, dx, gyro, accel, gyro_prev, accel_prev, dt, mag_b, baro_d, u_
         side -= w[0] * prm[K_ARM]
         air_rows(x, P, dx, u_pitot, prm[K_RPITOT], prm[K_RSIDE], side, prm[K_GATE])
     inject(x, P, dx)
-    return f_n
+    s_out = 0.0
+    for k in range(N_X):
+        s_out += x[k]
+    for k in range(N_ERR):
+        s_out += P[k, k]
+    if not math.isfinite(s_out):
+        x[:] = x0
+        P[:, :] = P0
+        dx[:] = 0.0
+        return np.zeros(3), 2
+    return f_n, 0
 
 
 @_jit

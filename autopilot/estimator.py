@@ -60,6 +60,20 @@ def _radii(lat_deg: float, alt_m: float) -> tuple[float, float]:
     return rn + alt_m, (re + alt_m) * math.cos(math.radians(lat_deg))
 
 
+def _imu_finite(imu, with_mag: bool = False) -> bool:
+    a, g, m = imu.accel, imu.gyro, imu.mag
+    s = float(a[0] + a[1] + a[2] + g[0] + g[1] + g[2])
+    if with_mag:
+        s += float(m[0] + m[1] + m[2])
+    return math.isfinite(s)
+
+
+def _gps_finite(gps) -> bool:
+    v = gps.vel_ned
+    return (math.isfinite(float(gps.lat_deg) + float(gps.lon_deg) + float(gps.alt_msl_m))
+            and math.isfinite(float(v[0] + v[1] + v[2])) and abs(float(gps.lat_deg)) <= 90.0)
+
+
 def _euler(q) -> tuple[float, float, float]:
     w, x, y, z = q
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
@@ -144,6 +158,9 @@ class Estimator:
         self._f_n = np.array([0.0, 0.0, -K.G])
         self.gps_used = 0
         self.gps_rejected = 0
+        self.imu_bad = 0  #: IMU samples rejected for a non-finite gyro / accelerometer value
+        self.gps_bad = 0  #: fixes rejected for a non-finite position or velocity
+        self.reverted = 0  #: filter steps undone because they left a non-finite state
         self._u_pitot = 0.0
         self._side = 0.0
         self._nav = NavState()
@@ -168,7 +185,9 @@ class Estimator:
     def _pitot(self, imu) -> float:
         q_pa = float(imu.diff_pressure_hPa) * 100.0
         rho = float(imu.abs_pressure_hPa) * 100.0 / (R_AIR * (float(imu.temperature_C) + 273.15))
-        return math.sqrt(2.0 * max(q_pa, 0.0) / rho) if rho > 0 else 0.0
+        if not (0.0 < q_pa < 1e6 and 1e-3 < rho < 10.0):  # also NaN / inf: no usable reading
+            return 0.0
+        return math.sqrt(2.0 * q_pa / rho)
 
     def _initialise(self, imu, gps) -> None:
         if self._origin is None:
@@ -191,7 +210,7 @@ class Estimator:
         v = np.asarray(gps.vel_ned, float)
         delay = p["EK_GPS_DELAY"]
         x[K.IP:K.IP + 3] = (n + v[0] * delay, e + v[1] * delay,
-                            self._baro_d(imu) if imu.pressure_alt_m == imu.pressure_alt_m else d)
+                            self._baro_d(imu) if math.isfinite(float(imu.pressure_alt_m)) else d)
         x[K.IV:K.IV + 3] = v
         u = self._pitot(imu)
         if u > 3.0:
@@ -217,9 +236,11 @@ class Estimator:
             i = (k - j) % _HIST
             ti = h[i, 0]
             if ti <= t:
+                if ti == -math.inf:  # an empty slot: the history does not reach back to t
+                    return None
                 i1 = (i + 1) % _HIST
                 t1 = h[i1, 0]
-                if j == 1 or t1 <= ti:
+                if j == 1 or not t1 > ti:  # the newest entry, or two sharing a time stamp
                     return h[i, 1:7].copy()
                 f = (t - ti) / (t1 - ti)
                 return h[i, 1:7] + f * (h[i1, 1:7] - h[i, 1:7])
@@ -230,6 +251,12 @@ class Estimator:
         new_gps = (gps is not None and gps.time_usec != self._last_gps_us and gps.fix_type >= 3)
         if gps is not None:
             self._last_gps_us = gps.time_usec
+            if new_gps and not _gps_finite(gps):
+                self.gps_bad += 1
+                new_gps = False
+        if imu is not None and not self._initialised and not _imu_finite(imu, with_mag=True):
+            self.imu_bad += 1  # (once running, the kernel checks the sample)
+            imu = None
         if imu is not None:
             if not self._initialised:
                 self._last_imu = imu
@@ -257,12 +284,18 @@ class Estimator:
             return
         if self._prm is None:
             self._prm = self._prm_vector()
-        p_alt = imu.pressure_alt_m
-        baro_d = self._origin[2] - p_alt if p_alt == p_alt else math.nan
+        baro_d = self._origin[2] - float(imu.pressure_alt_m)  # NaN / inf: the kernel drops it
         u = self._pitot(imu)
         self._u_pitot = u
-        self._f_n = K.imu_step(self.x, self.P, self._dx, gyro, accel, self._gyro_prev, self._accel_prev,
-                               dt, imu.mag, baro_d, u, self._prm)
+        f_n, status = K.imu_step(self.x, self.P, self._dx, gyro, accel, self._gyro_prev, self._accel_prev,
+                                 dt, imu.mag, baro_d, u, self._prm)
+        if status:  # not used: keep the last good sample as the start of the next step
+            if status == 1:
+                self.imu_bad += 1
+            else:
+                self.reverted += 1
+            return
+        self._f_n = f_n
         self._gyro_prev, self._accel_prev = gyro, accel
         self._t_imu = t
         h = self._hist[self._hk]
@@ -280,7 +313,8 @@ class Estimator:
         v = np.asarray(gps.vel_ned, float)
         pos_err = np.array([n - past[0], e - past[1]])
         vel_err = v - past[3:6]
-        sp = max(p["EK_GPS_P_NSE"], float(gps.eph_m) / math.sqrt(2.0))
+        eph = float(gps.eph_m)
+        sp = max(p["EK_GPS_P_NSE"], min(eph, 1e4) / math.sqrt(2.0) if eph == eph else 0.0)
         sv = p["EK_GPS_V_NSE"]
         before = self.x[0:6].copy()
         used = K.gps_step(self.x, self.P, self._dx, pos_err, vel_err, sp * sp, sv * sv, p["EK_GATE"])

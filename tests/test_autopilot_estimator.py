@@ -89,3 +89,77 @@ def test_reset_and_params():
     names = [d.name for d in param_defs()]
     assert len(names) == len(set(names)) and all(len(n) <= 16 for n in names)
     assert set(estimator_defaults()) <= set(names)
+
+
+def _finite_nav(nav) -> bool:
+    vals = []
+    for v in vars(nav).values():
+        vals.extend(np.ravel(v).tolist() if isinstance(v, np.ndarray) else [v])
+    return all(math.isfinite(float(v)) for v in vals)
+
+
+def test_a_fix_older_than_the_history_is_skipped_not_nan():
+    # the stand-in sim hands a fresh fix every step: the first ones after the start ask for the
+    # state EK_GPS_DELAY back, before any history exists (was 0/0 -> NaN speeds for ever)
+    est = Estimator()
+    est.update(0.0, _imu(0.0), _gps(0.0))
+    for k in range(1, 40):
+        t = 0.02 * k
+        nav = est.update(t, _imu(t), _gps(t))
+        assert _finite_nav(nav), k
+    assert est.gps_used > 0
+
+
+def test_history_with_a_shared_time_stamp_interpolates_finitely():
+    est = Estimator()
+    est.update(0.0, _imu(0.0), _gps(0.0))
+    for k in range(1, 20):
+        est.update(0.02 * k, _imu(0.02 * k), None)
+    h = est._hist
+    newest = (est._hk - 1) % h.shape[0]
+    h[(newest - 1) % h.shape[0], 0] = h[(newest - 2) % h.shape[0], 0]  # two entries share a stamp
+    past = est._delayed(float(h[(newest - 2) % h.shape[0], 0]))
+    assert past is not None and np.all(np.isfinite(past))
+
+
+@pytest.mark.parametrize("field", ["accel", "gyro", "mag", "pressure_alt_m", "diff_pressure_hPa"])
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_bad_imu_samples_are_rejected_and_counted(field, bad):
+    est = Estimator()
+    est.update(0.0, _imu(0.0), _gps(0.0))
+    g = None
+    for k in range(1, 400):
+        t = 0.02 * k
+        imu = _imu(t)
+        if 100 <= k < 110:  # ten bad samples
+            if field in ("accel", "gyro", "mag"):
+                v = getattr(imu, field).copy()
+                v[1] = bad
+                imu = ImuSample(**{**vars(imu), field: v})
+            else:
+                imu = ImuSample(**{**vars(imu), field: bad})
+        if k % 10 == 0:
+            g = _gps(t)
+        nav = est.update(t, imu, g)
+        assert _finite_nav(nav), (field, k)
+    if field in ("accel", "gyro"):
+        assert est.imu_bad == 10
+    assert np.all(np.isfinite(est.x)) and np.all(np.isfinite(est.P))
+    assert abs(nav.roll) < math.radians(1.0) and abs(nav.yaw) < math.radians(2.0)
+    assert nav.airspeed_m_s > 5.0  # the pitot is used again after the bad readings
+
+
+def test_bad_fix_and_bad_first_sample_are_rejected_and_counted():
+    est = Estimator()
+    bad_imu = ImuSample(**{**vars(_imu(0.0)), "gyro": np.array([0.0, math.nan, 0.0])})
+    est.update(0.0, bad_imu, _gps(0.0))
+    assert not est.initialised and est.imu_bad == 1
+    est.update(0.02, _imu(0.02), _gps(0.02))
+    assert est.initialised
+    for k in range(2, 100):
+        t = 0.02 * k
+        g = _gps(t) if k % 10 else GpsSample(int(round(t * 1e6)), math.nan, 139.0, 100.0,
+                                             np.array([9.0, math.inf, 1.0]), 9.0, 0.0, 3, 12, 1.2, 2.0)
+        nav = est.update(t, _imu(t), g)
+        assert _finite_nav(nav)
+    assert est.gps_bad == 9
