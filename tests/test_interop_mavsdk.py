@@ -51,10 +51,12 @@ async def _client(port: int, raw_items: list[list], total_s: float) -> dict:
         out["steps"]["first_autopilot"] = {"ok": True}
         mis = MissionRawAsync(system)
         items = [MissionItem(*it) for it in raw_items]
-        await step("upload", mis.upload_mission(items), 30)
+        if not (await step("upload", mis.upload_mission(items), 30))["ok"]:
+            return out
         act = ActionAsync(system)
         await step("arm", act.arm(), 15)
-        await step("start_mission", mis.start_mission(), 15)
+        if not (await step("start_mission", mis.start_mission(), 15))["ok"]:
+            return out
 
         async def progress_to_end():
             gen = mis.subscribe_mission_progress()
@@ -109,8 +111,9 @@ FLIGHT_WALL_S = 300.0  #: ~100 s simulated at 10x, with margin for a loaded mach
 
 def test_mavsdk_missionraw_arm_start_progress_to_the_end(tmp_path):
     items = short_mission()
-    raw = [[it.seq, it.frame, it.command, it.current, it.autocontinue, it.param1, it.param2,
-            it.param3, it.param4, int(round(it.lat_deg * 1e7)), int(round(it.lon_deg * 1e7)),
+    # MAVSDK's MissionRaw wants exactly one item marked current: the first (CURRENT_INVALID else)
+    raw = [[it.seq, it.frame, it.command, 1 if it.seq == 0 else 0, it.autocontinue, it.param1,
+            it.param2, it.param3, it.param4, int(round(it.lat_deg * 1e7)), int(round(it.lon_deg * 1e7)),
             it.alt_m, 0] for it in items]
     w = Watcher()
     api = free_udp_port()
