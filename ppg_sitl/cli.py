@@ -186,14 +186,29 @@ def cmd_calibrate(args) -> int:
         initial = load_vehicle(args.initial)
     except SchemaError as exc:
         raise CliError(str(exc)) from None
-    veh, report = calibrate(initial, max_nfev=args.max_nfev)
+    quiet = args.json
+    veh, report = calibrate(initial, max_nfev=args.max_nfev, robust=not args.single_start,
+                            progress=None if quiet else (lambda m: print(f"  {m}", flush=True)))
     veh = veh.replace(name=args.name, description=(
         "Manned paraglider of Ochi & Watanabe (2011), calibrated to the published trim, Table 1 and "
         "Appendix 2 by `ppg-sitl calibrate`"))
     out = Path(args.out) if args.out else VEHICLE_DIR / f"{args.name}.yaml"
     dump_vehicle(veh, out, header=f"# written by `ppg-sitl calibrate` from {Path(args.initial).name}")
+    if args.json:
+        print(json.dumps({"out": str(out), **report}, indent=2, default=str))
+        return 0
+    from ppg_sitl.analysis.calibrate import format_identifiability
+
     for st in report["stages"]:
-        print(f"stage eigen_tol={st['eigen_tol']}: cost {st['cost']:.6g} after {st['nfev']} evaluations")
+        print(f"stage eigen_tol={st['eigen_tol']} prior_weight={st['prior_weight']:g}: "
+              f"cost {st['cost']:.6g} after {st['nfev']} evaluations")
+    if "start" in report:
+        print(f"best start: {report['start']} (stage-0 costs: "
+              + ", ".join(f"{k} {v:.4g}" for k, v in report["screened"].items()) + ")")
+    q = report["fit"]
+    print("relative error vs the paper: " + ", ".join(f"{k} {100 * q[k]:.3g} %" for k in
+                                                       ("A_long", "B_long", "A_lat", "B_lat")))
+    print(format_identifiability(report["identifiability"]))
     print(f"wrote {out}")
     return 0
 
@@ -395,6 +410,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--name", default="default")
     c.add_argument("--out", help="output YAML (default: the package's vehicles/NAME.yaml)")
     c.add_argument("--max-nfev", type=ca.number(int, 1, 10**6, what="evaluations"), default=1500)
+    c.add_argument("--single-start", action="store_true",
+                   help="one fit from --initial (the old path) instead of the robust continuation "
+                        "from the file's values and the priors")
+    c.add_argument("--json", action="store_true",
+                   help="print the stages, fit quality and identifiability as JSON")
     c.set_defaults(func=cmd_calibrate)
 
     sy = sub.add_parser("synth", help="measured-looking log of the model with one hidden effect")

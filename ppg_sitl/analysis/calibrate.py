@@ -269,27 +269,122 @@ def _set(data: dict, dotted: str, value: float) -> None:
 
 
 STAGES = (0.05, 0.002)  # eigenvalue tolerance: first the matrices lead, then Table 1 is enforced
+#: continuation of the robust fit: (prior weight as a multiple of the final one, eigenvalue
+#: tolerance).  Strong priors first make the problem nearly convex around the physical
+#: estimates (every start lands in the same place); relaxing them step by step tracks that
+#: minimum to the data's weight; the last stage enforces Table 1.
+CONTINUATION = ((20.0, 0.05), (4.0, 0.05), (1.0, 0.05), (1.0, 0.002))
+
+
+def _lsq_options(max_nfev, verbose):
+    # the residuals are themselves central differences (rel. step 1e-6): a Jacobian step well
+    # above their round-off keeps the fit's path independent of the last bits of the model
+    return dict(method="trf", x_scale=1.0, max_nfev=max_nfev, verbose=verbose, xtol=1e-10,
+                ftol=1e-10, jac="3-point", diff_step=1e-5)
 
 
 def calibrate(vehicle: Vehicle, max_nfev: int = 1500, verbose: int = 0, prior_weight: float = 0.05,
-              stages=STAGES):
+              stages=STAGES, robust: bool = True, progress=None):
     """Fit the free parameters of ``vehicle`` to the paper. Returns (calibrated vehicle, report dict).
 
-    Deterministic: the same initial vehicle gives the same result.  Runs one
-    least-squares fit per entry of ``stages`` (the eigenvalue tolerance),
-    each starting where the previous one ended.
+    Deterministic: the same initial vehicle gives the same result.  ``robust`` (default): the
+    shared fitting core (:func:`ppg_sitl.analysis.fitcore.fit_robust`) runs the
+    :data:`CONTINUATION` from two starts, the vehicle file's values and the physical priors
+    (geometry-based inertias, Lissaman-Brown apparent mass), and keeps the lower final cost;
+    the result does not depend on the file's first guesses.  Otherwise one least-squares fit
+    per entry of ``stages`` (the eigenvalue tolerance), each from where the previous ended.
+    The report holds each stage's cost and the identifiability of every parameter
+    (:func:`identifiability_report`).
     """
-    th = None
     report = {"stages": []}
-    for tol in stages:
-        cal = Calibration(vehicle, prior_weight=prior_weight, eigen_tol=tol)
-        th0 = cal.theta0() if th is None else th
-        # the residuals are themselves central differences (rel. step 1e-6): a Jacobian step well
-        # above their round-off keeps the fit's path independent of the last bits of the model
-        sol = least_squares(cal.residuals, th0, method="trf", x_scale=1.0, max_nfev=max_nfev,
-                            verbose=verbose, xtol=1e-10, ftol=1e-10, jac="3-point", diff_step=1e-5)
-        th = sol.x
-        report["stages"].append({"eigen_tol": tol, "cost": float(sol.cost), "nfev": int(sol.nfev),
-                                 "message": sol.message})
+    opts = _lsq_options(max_nfev, verbose)
+    if robust:
+        from ppg_sitl.analysis.fitcore import fit_robust
+
+        cals = [Calibration(vehicle, prior_weight=prior_weight * f, eigen_tol=tol)
+                for f, tol in CONTINUATION]
+        cal = cals[-1]
+        prior = np.array([math.log(f.prior) if f.log else f.prior for f in cal.free])
+        fit = fit_robust([c.residuals for c in cals], [cal.theta0(), prior], keep=2,
+                         progress=progress, **opts)
+        th = fit.x
+        for (f, tol), st in zip(CONTINUATION, fit.stages):
+            report["stages"].append({"eigen_tol": tol, "prior_weight": prior_weight * f, **st})
+        report["start"] = ("vehicle file", "priors")[fit.start]
+        report["screened"] = {"vehicle file": fit.screened[0], "priors": fit.screened[1]}
+        jac = fit.result.jac
+    else:
+        th = None
+        for tol in stages:
+            cal = Calibration(vehicle, prior_weight=prior_weight, eigen_tol=tol)
+            th0 = cal.theta0() if th is None else th
+            sol = least_squares(cal.residuals, th0, **opts)
+            th = sol.x
+            report["stages"].append({"eigen_tol": tol, "prior_weight": prior_weight,
+                                     "cost": float(sol.cost), "nfev": int(sol.nfev),
+                                     "message": sol.message})
+        jac = sol.jac
+    report["identifiability"] = identifiability_report(cal, th, jac)
+    report["fit"] = fit_quality(cal, th)
     veh = cal.vehicle_of(th)
     return veh, report
+
+
+def fit_quality(cal: Calibration, theta) -> dict:
+    """Relative errors of the calibrated model against the paper: ||M - M_paper|| / ||M_paper||
+    (Frobenius, the dynamic rows and the fitted columns) of A_long, B_long, A_lat, B_lat."""
+    P = cal.P_of(theta)
+    lon, lat = cal.blocks(P)
+    out = {}
+    for name, M, R in (("A_long", lon[0], cal.A_long), ("B_long", lon[1], cal.B_long),
+                       ("A_lat", lat[0][:, :6], cal.A_lat[:, :6]), ("B_lat", lat[1], cal.B_lat)):
+        rows = [0, 1, 2, 4]
+        out[name] = float(np.linalg.norm(M[rows] - R[rows]) / np.linalg.norm(R[rows]))
+    r = cal.residuals(theta)
+    out["cost"] = float(0.5 * r @ r)
+    return out
+
+
+def identifiability_report(cal: Calibration, theta, jac) -> dict:
+    """Each fitted parameter's uncertainty, the strong correlations and the flat directions,
+    from the Jacobian of the final stage at the solution (:func:`fitcore.identifiability`).
+
+    Sigmas are in the fitted units: log-fitted (positive) parameters' sigma is relative (0.1 =
+    10 %).  The scale s^2 is the reduced misfit of the published figures (not a noise level),
+    so the sigmas are the parameter changes that the figures' residual mismatch would allow.
+    """
+    from ppg_sitl.analysis.fitcore import identifiability
+
+    names = [f.name for f in cal.free]
+    k = len(names)
+    J = np.asarray(jac)[: -(k + 2)]     # without the prior rows and the two drag penalties
+    r = cal.residuals(theta)[: -(k + 2)]
+    W = np.array([cal.prior_weight / f.sigma for f in cal.free])
+    idf = identifiability(J, r, names, prior_weight=W, flat_rcond=1e-6)
+    out = idf.to_json()
+    for f, t in zip(cal.free, theta):
+        d = out["parameters"][f.name]
+        d["value"] = float(math.exp(t) if f.log else t)
+        d["fitted"] = "log" if f.log else "linear"
+        d["held_by_prior"] = f.name in idf.weak
+    return out
+
+
+def format_identifiability(rep: dict, max_rows: int = 60) -> str:
+    """The identifiability report as text (calibrate's output)."""
+    lines = ["parameter                           value        sigma   (log: relative)"]
+    for name, d in list(rep["parameters"].items())[:max_rows]:
+        mark = "  held by its prior" if d.get("held_by_prior") else ""
+        lines.append(f"  {name:32s} {d['value']:11.5g}  {d['sigma']:9.3g} {d['fitted'][:3]}{mark}")
+    if rep["correlations"]:
+        lines.append("strong correlations (|rho| >= 0.9):")
+        for c in rep["correlations"][:12]:
+            lines.append(f"  {c['a']} ~ {c['b']}: {c['rho']:+.3f}")
+    lines.append(f"flat directions (J^T J eigenvalue < 1e-6 of the largest; condition "
+                 f"{rep['condition']:.3g}):")
+    if not rep["flat_directions"]:
+        lines.append("  none")
+    for fd in rep["flat_directions"]:
+        comp = ", ".join(f"{v:+.2f} {n}" for n, v in fd["direction"].items())
+        lines.append(f"  {fd['relative_eigenvalue']:.2e}: {comp}")
+    return "\n".join(lines)

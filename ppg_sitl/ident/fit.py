@@ -22,8 +22,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ppg_sitl.analysis.fitcore import FLAT_RCOND, identifiability
+
 PRIOR_WEIGHT = 10.0
-FLAT_RCOND = 1e-8
 
 
 @dataclass
@@ -126,19 +127,13 @@ def fit_batch(problems: list[Problem], evaluate: Callable, max_iter: int = 10, t
         p.dof = max(1, len(r) - k)
         if J is None:
             p.cov = np.full((k, k), np.nan)
+            p.sigma = np.sqrt(np.abs(np.diag(p.cov)))
+            p.corr = p.cov.copy()
         else:
+            # the shared core (ppg_sitl.analysis.fitcore, also used by calibrate)
             Wp = 1.0 / (PRIOR_WEIGHT * p.prior_scale)
-            A = J.T @ J + np.diag(Wp ** 2)
-            s2 = max(float(r @ r) / p.dof, 1e-12)
             infl = inflation(r) if inflation is not None else 1.0
-            try:
-                p.cov = np.linalg.inv(A) * s2 * infl
-            except np.linalg.LinAlgError:
-                p.cov = np.full((k, k), np.inf)
-            w, V = np.linalg.eigh(J.T @ J)
-            wmax = max(float(w.max()), 1e-300)
-            p.flat = [V[:, i] for i in range(k) if w[i] < FLAT_RCOND * wmax]
-        p.sigma = np.sqrt(np.abs(np.diag(p.cov)))
-        d = np.where(p.sigma > 0, p.sigma, 1.0)
-        p.corr = p.cov / np.outer(d, d)
+            idf = identifiability(J, r, [str(i) for i in range(k)], prior_weight=Wp,
+                                  inflation=infl, flat_rcond=FLAT_RCOND)
+            p.cov, p.sigma, p.corr, p.flat = idf.cov, idf.sigma, idf.corr, idf.flat_vectors
     return problems
