@@ -90,7 +90,8 @@ class Watcher:
     """A pymavlink client on one of the vehicle's ports, drained by a thread; keeps the truth
     and the mission events with the vehicle's simulated time."""
 
-    def __init__(self, port: int | None = None, sysid: int = 1, source_system: int = 254):
+    def __init__(self, port: int | None = None, sysid: int = 1, source_system: int = 254,
+                 heartbeat: bool = False):
         self.port = port or free_udp_port()
         self.sysid = sysid
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}", source_system=source_system,
@@ -101,6 +102,18 @@ class Watcher:
         self._cond = threading.Condition()
         self._stop = False
         threading.Thread(target=self._read, daemon=True).start()
+        if heartbeat:  # a GCS's 1 Hz heartbeat (after the client under test has gone: no failsafe)
+            threading.Thread(target=self._heartbeats, daemon=True).start()
+
+    def _heartbeats(self):
+        while not self._stop:
+            time.sleep(1.0)
+            if self.conn.target_system:
+                try:
+                    self.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                 M.MAV_STATE_ACTIVE)
+                except OSError:
+                    return
 
     def _read(self):
         keep = {"HIL_STATE_QUATERNION", "MISSION_ITEM_REACHED", "MISSION_CURRENT", "HEARTBEAT",

@@ -115,7 +115,7 @@ def test_mavsdk_missionraw_arm_start_progress_to_the_end(tmp_path):
     raw = [[it.seq, it.frame, it.command, 1 if it.seq == 0 else 0, it.autocontinue, it.param1,
             it.param2, it.param3, it.param4, int(round(it.lat_deg * 1e7)), int(round(it.lon_deg * 1e7)),
             it.alt_m, 0] for it in items]
-    w = Watcher()
+    w = Watcher(heartbeat=True)  # the GCS link stays up when the MAVSDK child has finished
     api = free_udp_port()
     veh = start_vehicle(tmp_path, w.port, api, "10")
     try:
