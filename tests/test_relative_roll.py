@@ -129,3 +129,24 @@ def test_hidden_relative_roll_raises_the_high_frequency_roll_rate(model):
     b = synthesize(model, "relative_roll", {"k_roll": 1500.0, "c_roll": 20.0}, manoeuvre="rich",
                    duration_s=30, noise="low", seed=1)
     assert hf(b) > 1.5 * hf(a)
+
+
+def test_fitted_overlay_flies_in_simulate_and_the_sitl_refuses_it(model, tmp_path):
+    """The overlay of a fitted relative_roll flies the 9-DOF model in `simulate`; the SITL
+    simulation (8-DOF stepper) refuses it with a message that says so."""
+    import dataclasses
+
+    from ppg_sitl.analysis import openloop
+    from ppg_sitl.ident.overlay import overlay_mapping
+    from ppg_sitl.sim.simulation import Simulation, UnsupportedVehicle
+
+    ext = overlay_mapping(model.vehicle, "relative_roll", {"k_roll": 1500.0, "c_roll": 20.0})
+    assert ext == {"extensions": {"k_roll": 1500.0, "c_roll": 20.0}}
+    rigid = overlay_mapping(model.vehicle, "relative_roll", {"k_roll": fx.K_ROLL_RIGID, "c_roll": 5.0})
+    assert rigid["extensions"]["k_roll"] == 0.0
+    veh = dataclasses.replace(model.vehicle, extensions=dataclasses.replace(
+        model.vehicle.extensions, **ext["extensions"]))
+    names, rows = openloop.simulate(Model(veh), 3.0, "differential-impulse")
+    assert names[-2:] == ["p_pc", "phi_pc"] and np.all(np.isfinite(rows))
+    with pytest.raises(UnsupportedVehicle, match="9-DOF"):
+        Simulation(veh)
