@@ -79,7 +79,7 @@ def guidance_param_defs() -> list[ParamDef]:
         ("WP_RADIUS", 30.0, 1.0, 1000.0, "waypoint acceptance radius (item param2 0)", "m", False),
         ("LOITER_RAD", 80.0, 20.0, 2000.0, "loiter radius (LOITER, RTL, item param3 0)", "m", False),
         ("RTL_ALT", 100.0, 0.0, 3000.0, "RTL height above home (0 = the height RTL began at)", "m", False),
-        ("L1_PERIOD", 20.0, 5.0, 60.0, "L1 path-following period", "s", False),
+        ("L1_PERIOD", 30.0, 5.0, 60.0, "L1 path-following period (tracks and loiter capture)", "s", False),
         ("L1_DAMPING", 0.75, 0.5, 1.0, "L1 path-following damping", "", False),
         ("LAND_APP_ALT", 30.0, 5.0, 300.0, "landing: height of the final approach above ground", "m", False),
         ("LAND_SINK", 1.9, 0.5, 5.0, "landing: motor-off sink rate for the glide distance", "m/s", False),

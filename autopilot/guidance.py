@@ -9,8 +9,9 @@ L1) it heads for the track square on.  The controller holds a heading, so the
 course wanted is turned into a heading by the wind triangle (crab): with
 airspeed V_a and the wind W, heading = course - asin(W_cross / V_a), W_cross
 the wind component to the right of the course.  Loiter circles: a vector
-field, the tangent plus atan(radial error / (L1 / 2)) inwards, and a
-course-rate feed-forward V_g / R.
+field, the tangent plus atan(radial error / L1) inwards, a slow integral of
+the radial error, and a course-rate feed-forward V_g / R (as a heading rate:
+times d(heading)/d(course) of the wind triangle).
 
 Wind near or above the airspeed: when the air cannot carry the vehicle along
 the course (|W_cross| >= V_a, or the ground speed along the course would be
@@ -44,7 +45,7 @@ LOITER_KI = 0.05  #: 1/s: the radial-error integral builds up in ~20 s
 @dataclass
 class GuidanceParams:
     cruise_speed_m_s: float = 8.0  #: forward speed held in the automatic modes
-    l1_period_s: float = 20.0
+    l1_period_s: float = 30.0
     l1_damping: float = 0.75
     wind_min_gs_m_s: float = 1.0  #: below this ground speed along the course: hold into the wind
     wind_warn_ratio: float = 0.8  #: warn when wind / airspeed exceeds this
@@ -101,6 +102,8 @@ class Guidance:
         self._motor_cut = False
         self._loiter_i = 0.0  #: integral of the loiter radial error (removes a steady offset)
         self._loiter_key = None
+
+    _t_prev = None
 
     def reset_land(self) -> None:
         self.land_phase = ""
@@ -165,13 +168,15 @@ class Guidance:
         g = math.atan2(de, dn)  # bearing centre -> vehicle
         tangent = g + direction * math.pi / 2
         # vector field on the circle: tangent plus an inward/outward correction that grows with the
-        # radial error on the L1 scale (90 degrees inward when far outside)
+        # radial error on the L1 scale (90 degrees inward when far outside); atan(e / L1) rather
+        # than a steeper field: the heading loop turns its reference at a limited rate and
+        # acceleration, and a steeper field makes the circle a limit cycle
         key = (c[0], c[1], r, direction)
         if key != self._loiter_key:
             self._loiter_key, self._loiter_i = key, 0.0
         if abs(err) < 0.5 * l1:
             self._loiter_i = max(-0.3 * r, min(0.3 * r, self._loiter_i + err * LOITER_KI * self.dt_s))
-        corr = math.atan2(err + self._loiter_i, 0.5 * l1)
+        corr = math.atan2(err + self._loiter_i, l1)
         course = wrap_pi(tangent + direction * corr)
         if d > r + 2 * l1:
             ff = 0.0
@@ -180,6 +185,10 @@ class Guidance:
     # ------------------------------------------------------------------ update
     def update(self, nav, target: Target, pos_ne: tuple[float, float]) -> Setpoint:
         """The setpoint for ``target``; ``pos_ne`` is the vehicle in the target's frame."""
+        t = float(nav.t_s)
+        if self._t_prev is not None and 0.0 < t - self._t_prev < 1.0:
+            self.dt_s = t - self._t_prev  # the interval between updates, from the estimate's clock
+        self._t_prev = t
         flying = nav.airspeed_m_s > MIN_FLYING_AIRSPEED
         va = nav.airspeed_m_s if flying else self.p.cruise_speed_m_s
         wn, we = float(nav.wind_ned_m_s[0]), float(nav.wind_ned_m_s[1])
