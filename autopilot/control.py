@@ -11,7 +11,8 @@
   psi and r are low-passed (AP_HDG_RTAU; the rate twice) so that the payload's relative
   yaw oscillation under the canopy (~5 rad/s, lightly damped) is not fed back; a roll damper
   - AP_HDG_KROLL p (payload roll rate, low-passed) adds damping to the lateral swing (~9 s period)
-  that heading and yaw-rate feedback take away.
+  that heading and yaw-rate feedback take away, and a roll-angle term - AP_HDG_KPHI phi (payload
+  roll) damps it further (the five heading gains are designed together, autopilot/gains.py).
 
 I-PD: the set point enters through the integrator; the proportional and derivative parts act
 on the measured output, so a set-point step does not kick the actuators.  The proportional
@@ -196,7 +197,7 @@ class Controller:
         self.rr_f1 += c * (r_ff - self.rr_f1)
         self.rr_f += c * (self.rr_f1 - self.rr_f)
         dr = (self.heading_rate_ff * r_ff + self.i_hdg - g.hdg_kp * wrap_pi(self.psi_f - self.p_hdg)
-              - g.hdg_kd * (self.r_f - self.rr_f) - g.hdg_roll_damper * self.p_f)
+              - g.hdg_kd * (self.r_f - self.rr_f) - g.hdg_roll_damper * self.p_f - g.hdg_roll_gain * nav.roll)
         full = g.max_deflection
         # mixing: the difference (heading) has priority over the sum (speed): a brake that would
         # go below zero or beyond full travel shifts both, so delta_r survives as long as it fits

@@ -14,7 +14,17 @@ of each I-PD structure that minimise a quadratic cost of the response to a unit 
 reference (integral-type optimal servo restricted to I-PD output feedback: J = trace(P X0),
 A_cl^T P + P A_cl + Q + K^T R K = 0, minimised with Nelder-Mead; altitude and speed are
 designed together, they share the longitudinal dynamics).  The weights are the ``Weights``
-below: the inverse squares of the acceptable output error and input excursion (Bryson).
+below: the inverse squares of the acceptable output error and input excursion (Bryson).  The
+speed loop's Kp is then capped at de* / sigma_u (the brake sum's trim margin above its stop over
+the noise of the u_c estimate): beyond, noise is clipped at the stop and rectified into brake.
+
+The heading loop adds roll-rate and roll-angle feedback to the I-PD (delta_r = ... - k_roll p_f -
+k_phi phi); its five gains give the closed lateral loop (eq. 54 lateral payload states, brake lag,
+the loop's low-passes) its largest degree of stability, with a small penalty on the gains' size
+(``_lateral_design``); the turn-rate feed-forward is the inverse steady yaw-rate gain of the plant
+with the roll feedback closed.  Calm paper scenario with the estimator in the loop: heading within
+0.5 deg and u_c within 0.13 m/s after 30 s (the LQ servo on heading and rates alone reached a
+degree of stability of ~0.08 1/s and left ~4 deg and ~0.25 m/s).
 
 ``Gains`` also carries what the controller needs to turn thrust and deflections into
 commands (motor curve, brake travel) and the feed-forward trim; everything maps to the AP_*
@@ -37,7 +47,7 @@ _PARAM = {
     "hdg_err_max": "AP_HDG_EMAX", "static_thrust_N": "AP_THR_STATIC", "zero_thrust_airspeed_m_s": "AP_THR_V0",
     "max_deflection": "AP_BRK_MAXDEF", "thrust_max_N": "AP_THR_MAX", "hdg_rate_tau_s": "AP_HDG_RTAU",
     "hdg_rate_ff": "AP_HDG_RFF", "ref_tau_s": "AP_REF_TAU", "hdg_rate_max": "AP_HDG_RMAX",
-    "hdg_acc_max": "AP_HDG_AMAX", "hdg_roll_damper": "AP_HDG_KROLL",
+    "hdg_acc_max": "AP_HDG_AMAX", "hdg_roll_damper": "AP_HDG_KROLL", "hdg_roll_gain": "AP_HDG_KPHI",
 }
 
 
@@ -65,6 +75,7 @@ class Gains:
     hdg_rate_max: float = 0.12  #: turn-rate limit of the heading reference, rad/s
     hdg_acc_max: float = 0.02  #: turn-rate change limit of the heading reference, rad/s^2
     hdg_roll_damper: float = 0.1  #: brake difference per rad/s of low-passed payload roll rate
+    hdg_roll_gain: float = 0.0  #: brake difference per rad of payload roll angle
     info: dict = field(default_factory=dict, compare=False)  #: design record (trim, poles, costs)
 
     def to_params(self) -> dict[str, float]:
@@ -100,6 +111,7 @@ class Weights:
     lateral_margin: float = 0.08  #: prescribed degree of stability of the heading loop, 1/s
     roll_damper: float = 0.3  #: brake difference per rad/s of (low-passed) payload roll rate (AP_HDG_KROLL)
     rate_filter_s: float = 0.4  #: low-pass of the yaw rate in the heading loop's D part (AP_HDG_RTAU)
+    speed_noise_m_s: float = 0.06  #: high-frequency noise of the u_c estimate (closed-loop runs: ~0.063)
 
 
 MARGIN = 0.08  #: prescribed degree of stability, 1/s (the relative-yaw mode is lightly damped)
@@ -190,14 +202,13 @@ def linear_design_model(vehicle=None, forward_speed_m_s: float = 8.0, alt_msl_m:
 def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: float = 0.0,
                  weights: Weights | None = None) -> Gains:
     """Design the three I-PD loops for ``vehicle`` (a Vehicle, Model, name or None: default)."""
-    from ppg_sitl.analysis.linear import LAT_PAYLOAD, LONG_PAYLOAD, PAYLOAD_STATES
+    from ppg_sitl.analysis.linear import LONG_PAYLOAD, PAYLOAD_STATES
 
     w = weights or Weights()
     model, tr, Ap, Bp, T = linear_design_model(vehicle, forward_speed_m_s, alt_msl_m)
     veh = model.vehicle
     Ti = np.linalg.inv(T)
     li = [PAYLOAD_STATES.index(s) for s in LONG_PAYLOAD]
-    ti = [PAYLOAD_STATES.index(s) for s in LAT_PAYLOAD]
     # --- longitudinal: x = [u_p w_p q_p theta_p q_pc theta_pc | h | F | delta_e],
     #     inputs [F_cmd, delta_e_cmd] through the motor and brake lags
     Al, Bl = Ap[np.ix_(li, li)], Bp[np.ix_(li, [0, 1])]
@@ -232,7 +243,128 @@ def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: flo
     # DC gain signs: thrust climbs, brake slows
     G_lon, J_lon, ev_lon = _servo_design(A, B, C, Cd, q_y, R, [[2.0, 20.0, 40.0], [0.02, 0.03, 0.0]],
                                          [1.0, -1.0], Qx)
-    # --- lateral: x = [v_p p_p r_p phi_p r_pc psi_pc psi_p | delta_r | r_f1 | psi_f | r_f | p_f], input delta_r_cmd,
+    At, Bt, Ct, Cdt, Qt = lateral_design_model(Ap, Bp, w)
+    # the heading loop: I-PD on the (low-passed) heading and yaw rate plus roll-rate and roll-angle
+    # feedback, the five gains chosen for the largest degree of stability of the closed loop (the
+    # payload's lateral swing, ~9 s, and its relative yaw, ~5 rad/s, are lightly damped: an LQ
+    # servo with the heading, yaw-rate and roll-rate loops alone stalls at ~0.08 1/s, which leaves
+    # a 90 deg turn ringing for a minute; the payload's roll angle is what damps the swing)
+    At0 = lateral_design_model(Ap, Bp, _with(w, roll_damper=0.0))[0]
+    G_hdg, margin_lat, ev_lat = _lateral_design(At0, w)
+    ff_lat = _lateral_rate_ff(At0, w, G_hdg)
+    # speed: the brake sum flies only ~0.013 above its lower stop at the trim, so the P part's response
+    # to the noise of the u_c estimate (~0.06 m/s) is clipped on one side and rectified into extra
+    # brake (u_c settles low, the loop limit-cycles on the stop): |Kp_u| is capped at de* / sigma_u
+    spd_kp = float(G_lon[1, 1])
+    cap = float(tr.brake_left + tr.brake_right) / w.speed_noise_m_s
+    if abs(spd_kp) > cap:
+        spd_kp = math.copysign(cap, spd_kp)
+        ev_lon = _ipd_poles(A, B, C, Cd, np.array([[G_lon[0, 0], G_lon[0, 1], G_lon[0, 2]],
+                                                   [G_lon[1, 0], spd_kp, 0.0]]))
+    info = {
+        "trim": {k: float(v) for k, v in tr.summary().items()},
+        "forward_speed_m_s": float(forward_speed_m_s),
+        "poles_longitudinal": [complex(e) for e in ev_lon],
+        "poles_lateral": [complex(e) for e in ev_lat],
+        "lateral_degree_of_stability": margin_lat,
+        "speed_kp_lq": float(G_lon[1, 1]),
+        "cost_longitudinal": J_lon,
+        "weights": asdict(w),
+    }
+    mot = veh.motor
+    return Gains(
+        alt_ki=float(G_lon[0, 0]), alt_kp=float(G_lon[0, 1]), alt_kd=float(G_lon[0, 2]),
+        thrust_ff_N=float(tr.thrust_N),
+        spd_ki=float(G_lon[1, 0]), spd_kp=float(spd_kp), spd_kd=0.0,
+        brake_ff=float(tr.brake_left + tr.brake_right),
+        hdg_ki=float(G_hdg[0]), hdg_kp=float(G_hdg[1]), hdg_kd=float(G_hdg[2]),
+        hdg_roll_damper=float(G_hdg[3]), hdg_roll_gain=float(G_hdg[4]), hdg_rate_ff=ff_lat,
+        static_thrust_N=float(mot.static_thrust_N), zero_thrust_airspeed_m_s=float(mot.zero_thrust_airspeed_m_s),
+        max_deflection=float(veh.brakes.max_deflection), thrust_max_N=float(mot.static_thrust_N),
+        hdg_rate_tau_s=float(w.rate_filter_s),
+        info=info,
+    )
+
+
+def _with(w: Weights, **changes) -> Weights:
+    d = asdict(w)
+    d.update(changes)
+    return Weights(**d)
+
+
+def _ipd_poles(A, B, C, Cd, G) -> np.ndarray:
+    """Closed-loop eigenvalues of the I-PD loops u_i = ki z_i - kp y_i - kd yd_i, z_i' = r_i - y_i
+    (G: rows (ki, kp, kd), signed)."""
+    m = B.shape[1]
+    Kx = np.diag(G[:, 1]) @ C + np.diag(G[:, 2]) @ Cd
+    A_cl = np.block([[A - B @ Kx, B @ np.diag(G[:, 0])], [-C, np.zeros((m, m))]])
+    return np.linalg.eigvals(A_cl)
+
+
+_LAT_STARTS = ((0.026, 0.023, 0.033, 0.3, 0.0), (0.01, 0.05, 0.05, 0.1, 0.0), (0.003, 0.02, 0.01, 0.0, 0.0),
+               (0.026, 0.023, 0.033, 0.3, 0.05), (0.01, 0.05, 0.05, 0.1, 0.05), (0.003, 0.02, 0.01, 0.0, 0.05),
+               (0.026, 0.023, 0.033, 0.3, -0.05), (0.01, 0.05, 0.05, 0.1, -0.05), (0.003, 0.02, 0.01, 0.0, -0.05))
+
+
+def _lateral_closed(At0, w: Weights, gains) -> np.ndarray:
+    """The heading loop closed: plant At0 (:func:`lateral_design_model` without the roll damper),
+    delta_r = ki z - kp psi_f - kd r_f - kroll p_f - kphi phi_p, z' = psi_r - psi_f."""
+    ki, kp, kd, kroll, kphi = gains
+    A = At0.copy()
+    b = 1.0 / w.brake_tau_s
+    A[7, 9] -= kp * b
+    A[7, 10] -= kd * b
+    A[7, 11] -= kroll * b
+    A[7, 3] -= kphi * b
+    n = A.shape[0]
+    A_cl = np.zeros((n + 1, n + 1))
+    A_cl[:n, :n] = A
+    A_cl[7, n] = ki * b
+    A_cl[n, 9] = -1.0
+    return A_cl
+
+
+def _lateral_design(At0, w: Weights):
+    """(ki, kp, kd, kroll, kphi) giving the closed heading loop its largest degree of stability (the
+    slowest pole's decay rate), from fixed starting points (deterministic); a small penalty on the
+    gains' size picks the gentlest of near-equal designs.  Returns (gains, degree, eigenvalues)."""
+    from scipy.optimize import minimize
+
+    def slowest(g):
+        return float(np.max(np.linalg.eigvals(_lateral_closed(At0, w, g)).real))
+
+    def cost(g):
+        return slowest(g) + 1e-2 * float(np.dot(g, g))
+
+    best = None
+    for g0 in _LAT_STARTS:
+        r = minimize(cost, np.asarray(g0, float), method="Nelder-Mead",
+                     options={"maxfev": 3000, "xatol": 1e-6, "fatol": 1e-8})
+        if best is None or r.fun < best.fun:
+            best = r
+    g = best.x
+    return g, -slowest(g), np.linalg.eigvals(_lateral_closed(At0, w, g))
+
+
+def _lateral_rate_ff(At0, w: Weights, gains) -> float:
+    """delta_r per rad/s of commanded turn rate: the inverse of the steady yaw-rate gain of the plant
+    with the roll-rate and roll-angle feedback closed (in a steady turn they hold a share of the
+    brake difference that the feed-forward must supply)."""
+    A = _lateral_closed(At0, w, (0.0, 0.0, 0.0, gains[3], gains[4]))[:-1, :-1]
+    B = np.zeros(A.shape[0])
+    B[7] = 1.0 / w.brake_tau_s
+    keep = [i for i in range(A.shape[0]) if i not in (6, 9)]  # drop the heading states (integrators)
+    xs = -np.linalg.solve(A[np.ix_(keep, keep)], B[keep])
+    return float(1.0 / xs[keep.index(2)])
+
+
+def lateral_design_model(Ap, Bp, w: Weights):
+    """The heading loop's design plant from the payload-state model: x = [v_p p_p r_p phi_p r_pc psi_pc
+    psi_p | delta_r | r_f1 | psi_f | r_f | p_f], input delta_r_cmd; returns (At, Bt, Ct, Cdt, Qt)."""
+    from ppg_sitl.analysis.linear import LAT_PAYLOAD, PAYLOAD_STATES
+
+    ti = [PAYLOAD_STATES.index(s) for s in LAT_PAYLOAD]
+    # lateral: x = [v_p p_p r_p phi_p r_pc psi_pc psi_p | delta_r | r_f1 | psi_f | r_f | p_f], input delta_r_cmd,
     #     output psi_p and its rate, both low-passed (psi_f, r_f)
     At0, Bt0 = Ap[np.ix_(ti, ti)], Bp[np.ix_(ti, [2])]
     nt = 12
@@ -264,45 +396,7 @@ def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: flo
     Qt[4, 4] = 1.0 / w.swing_rate_rad_s ** 2  # r_pc
     Qt[5, 5] = 1.0 / w.swing_rad ** 2  # psi_pc
     Qt[1, 1] = 1.0 / w.roll_rate_rad_s ** 2  # p_p: damps the lateral (Dutch-roll-like) swing
-    G_lat, J_lat, ev_lat = _servo_design(At, Bt, Ct, Cdt, np.array([1.0 / w.heading_rad ** 2]),
-                                         np.array([[1.0 / w.delta_r ** 2]]), [[0.003, 0.03, 0.01]], [1.0], Qt,
-                                         margin=w.lateral_margin)
-    # speed has no derivative term in the design
-    info = {
-        "trim": {k: float(v) for k, v in tr.summary().items()},
-        "forward_speed_m_s": float(forward_speed_m_s),
-        "poles_longitudinal": [complex(e) for e in ev_lon],
-        "poles_lateral": [complex(e) for e in ev_lat],
-        "cost_longitudinal": J_lon, "cost_lateral": J_lat,
-        "weights": asdict(w),
-    }
-    mot = veh.motor
-    return Gains(
-        alt_ki=float(G_lon[0, 0]), alt_kp=float(G_lon[0, 1]), alt_kd=float(G_lon[0, 2]),
-        thrust_ff_N=float(tr.thrust_N),
-        spd_ki=float(G_lon[1, 0]), spd_kp=float(G_lon[1, 1]), spd_kd=0.0,
-        brake_ff=float(tr.brake_left + tr.brake_right),
-        hdg_ki=float(G_lat[0, 0]), hdg_kp=float(G_lat[0, 1]), hdg_kd=float(G_lat[0, 2]),
-        static_thrust_N=float(mot.static_thrust_N), zero_thrust_airspeed_m_s=float(mot.zero_thrust_airspeed_m_s),
-        max_deflection=float(veh.brakes.max_deflection), thrust_max_N=float(mot.static_thrust_N),
-        hdg_rate_tau_s=float(w.rate_filter_s), hdg_rate_ff=_turn_rate_ff(model, tr, alt_msl_m),
-        hdg_roll_damper=float(w.roll_damper),
-        info=info,
-    )
-
-
-def _turn_rate_ff(model, tr, alt_msl_m: float) -> float:
-    """delta_r per rad/s of steady turn rate, from a gentle steady-turn trim at the level-flight
-    thrust and brake."""
-    from ppg_sitl.analysis.trim import TrimError, trim_turn
-
-    dr = 0.02
-    try:
-        t = trim_turn(model, dr, brake=max(tr.brake_left, 0.5 * dr), thrust_N=tr.thrust_N, alt_msl_m=alt_msl_m)
-    except TrimError:
-        return 0.5
-    rate = math.radians(t.turn_rate_deg_s)
-    return float(dr / rate) if rate > 1e-6 else 0.5
+    return At, Bt, Ct, Cdt, Qt
 
 
 def fit_forward_speed(vehicle=None, alt_msl_m: float = 0.0) -> dict[str, float]:

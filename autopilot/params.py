@@ -47,13 +47,13 @@ CONTROL_DEFS: list[ParamDef] = [
     ParamDef("AP_ALT_KD", 86.6115, 0.0, 10000.0, "altitude I-PD: gain on climb rate", "N s/m"),
     ParamDef("AP_THR_FF", 200.371, 0.0, 2000.0, "thrust feed-forward (level-flight trim)", "N"),
     ParamDef("AP_SPD_KI", -0.302758, -10.0, 10.0, "speed I-PD: integral gain (brake sum per m/s s)", "s/m"),
-    ParamDef("AP_SPD_KP", -0.754064, -10.0, 10.0, "speed I-PD: gain on u_c (brake sum per m/s)", "s/m"),
+    ParamDef("AP_SPD_KP", -0.221946, -10.0, 10.0, "speed I-PD: gain on u_c (brake sum per m/s)", "s/m"),
     ParamDef("AP_SPD_KD", 0.0, -10.0, 10.0, "speed I-PD: gain on du_c/dt", "s^2/m"),
     ParamDef("AP_BRK_FF", 0.0133167, 0.0, 2.0, "brake-sum feed-forward (trim delta_L + delta_R)"),
-    ParamDef("AP_HDG_KI", 0.0260571, -10.0, 10.0, "heading I-PD: integral gain (brake difference per rad s)",
+    ParamDef("AP_HDG_KI", 0.0800190, -10.0, 10.0, "heading I-PD: integral gain (brake difference per rad s)",
              "1/(rad s)"),
-    ParamDef("AP_HDG_KP", 0.0234159, -10.0, 10.0, "heading I-PD: gain on heading", "1/rad"),
-    ParamDef("AP_HDG_KD", 0.0331756, -10.0, 10.0, "heading I-PD: gain on yaw rate", "s/rad"),
+    ParamDef("AP_HDG_KP", 0.0477270, -10.0, 10.0, "heading I-PD: gain on heading", "1/rad"),
+    ParamDef("AP_HDG_KD", -0.119799, -10.0, 10.0, "heading I-PD: gain on yaw rate", "s/rad"),
     ParamDef("AP_HDG_EMAX", 0.3, 0.05, 3.2, "heading error clip at the integrator", "rad"),
     ParamDef("AP_THR_STATIC", 400.0, 1.0, 10000.0, "motor: static thrust at full throttle", "N"),
     ParamDef("AP_THR_V0", 25.0, 1.0, 200.0, "motor: zero-thrust airspeed at full throttle", "m/s"),
@@ -62,10 +62,12 @@ CONTROL_DEFS: list[ParamDef] = [
     ParamDef("AP_HDG_RMAX", 0.12, 0.01, 1.0, "heading loop: turn-rate limit of the reference", "rad/s"),
     ParamDef("AP_HDG_AMAX", 0.02, 0.001, 10.0, "heading loop: turn-rate change limit of the reference",
              "rad/s^2"),
-    ParamDef("AP_HDG_KROLL", 0.3, -10.0, 10.0, "heading loop: roll damper (brake difference per rad/s of "
+    ParamDef("AP_HDG_KROLL", -0.274001, -10.0, 10.0, "heading loop: roll damper (brake difference per rad/s of "
              "payload roll rate)", "s/rad"),
+    ParamDef("AP_HDG_KPHI", 0.360550, -10.0, 10.0, "heading loop: roll-angle gain (brake difference per rad "
+             "of payload roll)", "1/rad"),
     ParamDef("AP_HDG_RTAU", 0.4, 0.0, 5.0, "heading loop: low-pass of heading and yaw rate", "s"),
-    ParamDef("AP_HDG_RFF", 0.598111, 0.0, 10.0, "heading loop: brake difference per rad/s of turn-rate demand",
+    ParamDef("AP_HDG_RFF", 0.982791, 0.0, 10.0, "heading loop: brake difference per rad/s of turn-rate demand",
              "s/rad"),
     ParamDef("AP_REF_TAU", 10.0, 0.0, 1000.0, "I-PD: lag of the proportional parts' zeros behind the set "
              "points (0: PI-D)", "s"),

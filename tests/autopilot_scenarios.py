@@ -74,7 +74,8 @@ def fly_paper_scenario(gain_params=None, wind_m_s=0.0, turbulence=0.0, seed=1, e
     """Paper Fig. 9 on the Simulation: steady glide, then at ``engage_s`` hold the altitude, u_c =
     ``speed_m_s`` and turn by ``heading_change_rad``; the controller sees only the estimate.
     Returns (metrics dict from the truth, rows of (t since engage, altitude change m, heading error
-    deg, canopy u_c m/s, thrust N, vertical wind m/s up))."""
+    deg, canopy u_c m/s, thrust N, vertical wind m/s up, estimated u_c m/s, left and right brake
+    commands, the brake sum delta_e flown))."""
     sim = make_sim(wind_m_s, turbulence, seed, start_agl_m=200.0, wind_from_deg=30.0)
     est = Estimator(None, origin=sim.home[:3])
     ctl = Controller(Gains.from_params(gain_params or {}))
@@ -99,7 +100,8 @@ def fly_paper_scenario(gain_params=None, wind_m_s=0.0, turbulence=0.0, seed=1, e
                 sim.actuators.command(cmd.brake_left, cmd.brake_right, cmd.throttle)
                 rows.append((sim.t - t_e, tr.alt_msl_m - h0,
                              math.degrees(wrap_pi(tr.euler_p[2] - psi0 - heading_change_rad)),
-                             canopy_air_forward_speed(tr), tr.thrust_N, -float(tr.wind_ned[2])))
+                             canopy_air_forward_speed(tr), tr.thrust_N, -float(tr.wind_ned[2]),
+                             nav.forward_speed_m_s, cmd.brake_left, cmd.brake_right, ctl.delta_e))
         sim.step()
         k += 1
     a = np.array(rows)

@@ -3,8 +3,12 @@ the estimator in the loop (the controller sees only NavState).
 
 Targets (issue 8): from the steady glide, hold the altitude, u_c = 8 m/s and turn 90 deg:
 undershoot <= 2.4 m; final thrust within 5 % of `trim --forward-speed 8` at that altitude;
-heading within 2 deg and u_c within 0.2 m/s after 30 s.  Again with 3 m/s of steady wind and
-moderate turbulence, where the bounds are reported (and loosely checked).
+heading within 2 deg and u_c within 0.2 m/s after 30 s (the largest error from the 30 s point to
+the end of the 45 s run).  Measured (seeds 1, 2, 4): heading within 0.45-0.60 deg, u_c within
+0.12-0.13 m/s, undershoot ~1.6 m, thrust within 1 % of the trim.  With 3 m/s of steady wind the
+run is the same to the last digit (the loops fly through the air: heading, air-relative u_c,
+barometric altitude; the vehicle starts in the air mass).  With 3 m/s + moderate turbulence the
+bounds are reported and checked with a margin (below).
 """
 
 from __future__ import annotations
@@ -42,16 +46,11 @@ def test_paper_scenario_calm(calm_run):
     assert m["altitude_undershoot_m"] <= 2.4
     assert abs(m["final_thrust_N"] / trim.thrust_N - 1.0) <= 0.05
     assert m["max_altitude_error_after_30s_m"] <= 1.0
-    # regression bounds of the present loops (the targets are in the test below)
-    assert m["rms_speed_error_after_30s_m_s"] <= 0.2
-    assert m["rms_heading_error_after_30s_deg"] <= 4.0
-    assert m["max_heading_error_after_30s_deg"] <= 8.0
+    assert m["rms_speed_error_after_30s_m_s"] <= 0.1
+    assert m["rms_heading_error_after_30s_deg"] <= 1.0
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="after 30 s the heading is within ~4 deg (RMS ~2), not 2 deg (the payload's "
-                          "lateral swing, ~9 s period, lightly damped, limits the heading loop); u_c dips "
-                          "~0.25 m/s while the heading settles", strict=False)
 def test_paper_scenario_calm_heading_and_speed_targets(calm_run):
     m, rows = calm_run
     assert m["max_heading_error_after_30s_deg"] <= 2.0
@@ -64,19 +63,25 @@ def test_paper_scenario_steady_wind():
     # of the GPS: 3 m/s of steady wind changes nothing that matters
     m, rows = fly_paper_scenario(wind_m_s=3.0)
     assert m["altitude_undershoot_m"] <= 2.4
-    assert m["rms_heading_error_after_30s_deg"] <= 4.0
-    assert m["rms_speed_error_after_30s_m_s"] <= 0.2
+    assert m["max_heading_error_after_30s_deg"] <= 2.0
+    assert m["max_speed_error_after_30s_m_s"] <= 0.2
 
 
 @pytest.mark.slow
-def test_paper_scenario_wind_and_turbulence_bounds():
-    # moderate turbulence (sigma_w 1.5 m/s, vertical scale = height) brings downdrafts the motor cannot
-    # out-climb (seed 3: -2.4 m/s over 20 s, full throttle, ~48 m lost); the bounds are reported
-    m, rows = fly_paper_scenario(wind_m_s=3.0, turbulence=MODERATE_SIGMA_W, seed=3)
+@pytest.mark.parametrize("seed", [3, 5, 7])
+def test_paper_scenario_wind_and_turbulence_bounds(seed):
+    # 3 m/s + moderate turbulence (sigma_w 1.54 m/s, MIL-F-8785C, vertical scale = height).  Measured
+    # after 30 s (seeds 3 / 5 / 7): heading max 13.3 / 7.7 / 8.1 deg, RMS 6.2 / 3.9 / 3.1 deg; u_c max
+    # 1.14 / 0.50 / 0.37 m/s, RMS 0.38 / 0.24 / 0.13 m/s.  The gusts move the canopy faster than brakes
+    # at 0.3 s can follow; seed 3 brings a downdraft the motor cannot out-climb (-2.5 m/s over 20 s,
+    # full throttle, ~48 m lost; u_c is then traded for climb).  Bounds: 1.5x the worst seed.
+    m, rows = fly_paper_scenario(wind_m_s=3.0, turbulence=MODERATE_SIGMA_W, seed=seed)
     print(m)  # the error bounds in wind (reported)
     assert m["status"] == "flying"
-    assert m["rms_speed_error_after_30s_m_s"] <= 1.0
-    assert m["rms_heading_error_after_30s_deg"] <= 30.0
+    assert m["max_heading_error_after_30s_deg"] <= 20.0
+    assert m["rms_heading_error_after_30s_deg"] <= 9.5
+    assert m["max_speed_error_after_30s_m_s"] <= 1.7
+    assert m["rms_speed_error_after_30s_m_s"] <= 0.6
 
 
 def test_outputs_saturate_and_source():
