@@ -1,6 +1,7 @@
 """Command line: argument parsing only; each verb calls one function.
 
     ppg-sitl run        the SITL vehicle over MAVLink (see ppg_sitl/cli_run.py)
+    ppg-sitl fly        fly a mission headless and report (ppg_sitl/fly, docs/fly.md)
     ppg-sitl trim       steady glide, or powered level flight with --airspeed / --forward-speed
     ppg-sitl modes      eigenvalues and matrices beside the paper's
     ppg-sitl simulate   open-loop manoeuvre or input CSV -> CSV (+ PNG)
