@@ -1,8 +1,8 @@
 """Fill the compiled-kernel cache at image build time, so that a container's first start is fast.
 
 Runs, in this process, every verb that calls a compiled kernel (trim, modes,
-simulate, a 2 s ``run --speedup max`` with the bundled autopilot, ``synth``
-when the identification verbs are installed), then a short headless ``fly``
+simulate, a 2 s ``run --speedup max`` with the bundled autopilot, a 5 s
+``synth`` for the identification kernels), then a short headless ``fly``
 (its vehicle subprocess loads what was just cached, and matplotlib builds its
 font cache).  At the end it lists every compiled function of ``ppg_sitl`` and
 ``autopilot`` that has no compiled signature in this process (callees compiled
@@ -80,8 +80,8 @@ def main(argv=None) -> int:
     ok &= step("run --speedup max --no-autopilot",
                lambda: cli(["run", "--speedup", "max", "--duration", "1", "--gcs-port", "0",
                             "--api-port", "0", "--no-tlog", "--no-autopilot", "--log-dir", str(tmp)]))
-    if "synth" in verbs:
-        step("synth", lambda: cli(["synth", "--help"]))
+    if "synth" in verbs:  # the identification kernels (replay of model variants)
+        ok &= step("synth", lambda: cli(["synth", "--duration", "5", "--out", str(tmp / "synth.csv")]))
     fly = [sys.executable, "-m", "ppg_sitl.cli", "fly", str(ROOT / "missions" / "box.plan"),
            "--timeout", "10", "--report", str(tmp / "fly"), "--quiet"]
     step("fly (subprocess)",  # 1 = not completed in 10 s: fine, the point is the start
