@@ -77,6 +77,8 @@ def guidance_param_defs() -> list[ParamDef]:
         ("SPD_MIN", 6.5, 4.0, 12.0, "lowest speed DO_CHANGE_SPEED / DO_REPOSITION may ask", "m/s", False),
         ("SPD_MAX", 10.0, 5.0, 15.0, "highest speed DO_CHANGE_SPEED / DO_REPOSITION may ask", "m/s", False),
         ("WP_RADIUS", 30.0, 1.0, 1000.0, "waypoint acceptance radius (item param2 0)", "m", False),
+        ("WP_TURN_RAD", 80.0, 0.0, 1000.0, "turn onto the next leg WP_TURN_RAD * tan(turn/2) before a "
+                                            "waypoint (0 = at the acceptance radius)", "m", False),
         ("LOITER_RAD", 80.0, 20.0, 2000.0, "loiter radius (LOITER, RTL, item param3 0)", "m", False),
         ("RTL_ALT", 100.0, 0.0, 3000.0, "RTL height above home (0 = the height RTL began at)", "m", False),
         ("L1_PERIOD", 30.0, 5.0, 60.0, "L1 path-following period (tracks and loiter capture)", "s", False),

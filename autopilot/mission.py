@@ -108,6 +108,10 @@ class LocalFrame:
         return self.lat0 + n / self._kn, self.lon0 + e / self._ke
 
 
+def wrap_angle(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
 def is_home_item(item, policy: int = 0) -> bool:
     """Whether item 0 is taken as home (see the module docstring)."""
     if item.seq != 0:
@@ -259,6 +263,7 @@ class MissionRunner:
         prev = self._prev_ne
         if cmd == NAV_WAYPOINT:
             acc = it.param2 if it.param2 > 0 else wp_r
+            acc = max(acc, self._turn_anticipation(it, (n, e), prev if prev is not None else pos_ne))
             return Target("waypoint", n, e, alt, prev, 0.0, 1, acc, it.seq)
         if cmd in LOITER_COMMANDS:
             pr = it.param2 if cmd == NAV_LOITER_TO_ALT else it.param3  # LOITER_TO_ALT: radius in param2
@@ -274,6 +279,41 @@ class MissionRunner:
         if cmd == NAV_TAKEOFF:
             return Target("waypoint", pos_ne[0], pos_ne[1], item_alt_msl(it, halt), None, 0.0, 1, wp_r, it.seq)
         raise ValueError(f"not a NAV command: {cmd}")
+
+    def _turn_anticipation(self, it, wp, prev) -> float:
+        """How far before the waypoint to turn onto the next leg: WP_TURN_RAD * tan(turn / 2)
+        (the tangent point of a turn of that radius), at most half of either leg; 0 without a
+        next waypoint (or with WP_TURN_RAD 0)."""
+        R = float(self.params("WP_TURN_RAD")) if self._has_param("WP_TURN_RAD") else 0.0
+        if R <= 0.0 or prev is None:
+            return 0.0
+        nxt = None
+        for k in range(it.seq + 1, len(self.items)):
+            c = self.items[k].command
+            if c in NAV_COMMANDS:
+                if c in (NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME,
+                         NAV_LOITER_TO_ALT) and has_position(self.items[k]):
+                    nxt = self.frame.ne(self.items[k].x * 1e-7, self.items[k].y * 1e-7)
+                break
+            if c == DO_JUMP:
+                break
+        if nxt is None:
+            return 0.0
+        l1 = math.hypot(wp[0] - prev[0], wp[1] - prev[1])
+        l2 = math.hypot(nxt[0] - wp[0], nxt[1] - wp[1])
+        if l1 < 1.0 or l2 < 1.0:
+            return 0.0
+        turn = abs(wrap_angle(math.atan2(nxt[1] - wp[1], nxt[0] - wp[0])
+                              - math.atan2(wp[1] - prev[1], wp[0] - prev[0])))
+        turn = min(turn, math.radians(120.0))
+        return min(R * math.tan(turn / 2.0), 0.5 * l1, 0.5 * l2)
+
+    def _has_param(self, name: str) -> bool:
+        try:
+            self.params(name)
+        except KeyError:
+            return False
+        return True
 
     # ---------------------------------------------------------------- stepping
     def target(self) -> Target | None:
