@@ -72,8 +72,12 @@ class Gains:
     hdg_rate_tau_s: float = 0.4  #: low-pass of heading and yaw rate in the heading loop
     hdg_rate_ff: float = 0.5  #: delta_r per rad/s of commanded turn rate (steady-turn trims)
     ref_tau_s: float = 10.0  #: lag of the P parts' zeros behind the set points
-    hdg_rate_max: float = 0.12  #: turn-rate limit of the heading reference, rad/s
-    hdg_acc_max: float = 0.02  #: turn-rate change limit of the heading reference, rad/s^2
+    #: turn-rate limit of the heading reference, rad/s, and of its change, rad/s^2: the designed loop
+    #: follows its reference (degree of stability ~0.18 1/s), so the reference may reverse within ~10 s,
+    #: as the L1 path-following outer loop needs (paper_fig9 by `fly`: 0.12 / 0.02 left the track
+    #: intercept ringing, 8 deg within 30 s instead of 21 deg)
+    hdg_rate_max: float = 0.2
+    hdg_acc_max: float = 0.04
     hdg_roll_damper: float = 0.1  #: brake difference per rad/s of low-passed payload roll rate
     hdg_roll_gain: float = 0.0  #: brake difference per rad of payload roll angle
     info: dict = field(default_factory=dict, compare=False)  #: design record (trim, poles, costs)

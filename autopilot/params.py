@@ -59,8 +59,8 @@ CONTROL_DEFS: list[ParamDef] = [
     ParamDef("AP_THR_V0", 25.0, 1.0, 200.0, "motor: zero-thrust airspeed at full throttle", "m/s"),
     ParamDef("AP_THR_MAX", 400.0, 0.0, 10000.0, "thrust demand limit", "N"),
     ParamDef("AP_BRK_MAXDEF", 0.25, 0.01, 1.5, "brake deflection at full command"),
-    ParamDef("AP_HDG_RMAX", 0.12, 0.01, 1.0, "heading loop: turn-rate limit of the reference", "rad/s"),
-    ParamDef("AP_HDG_AMAX", 0.02, 0.001, 10.0, "heading loop: turn-rate change limit of the reference",
+    ParamDef("AP_HDG_RMAX", 0.2, 0.01, 1.0, "heading loop: turn-rate limit of the reference", "rad/s"),
+    ParamDef("AP_HDG_AMAX", 0.04, 0.001, 10.0, "heading loop: turn-rate change limit of the reference",
              "rad/s^2"),
     ParamDef("AP_HDG_KROLL", -0.274001, -10.0, 10.0, "heading loop: roll damper (brake difference per rad/s of "
              "payload roll rate)", "s/rad"),

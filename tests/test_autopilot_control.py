@@ -4,8 +4,8 @@ the estimator in the loop (the controller sees only NavState).
 Targets (issue 8): from the steady glide, hold the altitude, u_c = 8 m/s and turn 90 deg:
 undershoot <= 2.4 m; final thrust within 5 % of `trim --forward-speed 8` at that altitude;
 heading within 2 deg and u_c within 0.2 m/s after 30 s (the largest error from the 30 s point to
-the end of the 45 s run).  Measured (seeds 1, 2, 4): heading within 0.45-0.60 deg, u_c within
-0.12-0.13 m/s, undershoot ~1.6 m, thrust within 1 % of the trim.  With 3 m/s of steady wind the
+the end of the 45 s run).  Measured (seeds 1, 2): heading within 0.71 / 0.28 deg, u_c within
+0.114 / 0.117 m/s, undershoot 1.58 / 1.62 m, thrust within 0.5 % of the trim.  With 3 m/s of steady wind the
 run is the same to the last digit (the loops fly through the air: heading, air-relative u_c,
 barometric altitude; the vehicle starts in the air mass).  With 3 m/s + moderate turbulence the
 bounds are reported and checked with a margin (below).
@@ -71,8 +71,8 @@ def test_paper_scenario_steady_wind():
 @pytest.mark.parametrize("seed", [3, 5, 7])
 def test_paper_scenario_wind_and_turbulence_bounds(seed):
     # 3 m/s + moderate turbulence (sigma_w 1.54 m/s, MIL-F-8785C, vertical scale = height).  Measured
-    # after 30 s (seeds 3 / 5 / 7): heading max 13.3 / 7.7 / 8.1 deg, RMS 6.2 / 3.9 / 3.1 deg; u_c max
-    # 1.14 / 0.50 / 0.37 m/s, RMS 0.38 / 0.24 / 0.13 m/s.  The gusts move the canopy faster than brakes
+    # after 30 s (seeds 3 / 5 / 7): heading max 13.5 / 6.9 / 8.1 deg, RMS 6.3 / 3.7 / 3.4 deg; u_c max
+    # 1.15 / 0.54 / 0.37 m/s, RMS 0.39 / 0.27 / 0.13 m/s.  The gusts move the canopy faster than brakes
     # at 0.3 s can follow; seed 3 brings a downdraft the motor cannot out-climb (-2.5 m/s over 20 s,
     # full throttle, ~48 m lost; u_c is then traded for climb).  Bounds: 1.5x the worst seed.
     m, rows = fly_paper_scenario(wind_m_s=3.0, turbulence=MODERATE_SIGMA_W, seed=seed)
