@@ -6,8 +6,9 @@ Records the sensor samples of a ``--seconds`` flight (the paper scenario: steady
 loops hold altitude, u_c = 8 m/s and a 90 deg turn), then replays them through a fresh
 estimator + controller and times each update pair (kernels loaded beforehand).  Prints the
 mean, median and 99th percentile per update, the estimator and controller separately, the
-per-sample best of ``--repeat`` replays (the cost without preemption on a loaded machine), and the
-Python reference loop time of this machine (to compare across loaded / idle machines).
+per-sample best of ``--repeat`` replays (the cost without preemption on a loaded machine), the
+Python reference loop time of this machine and the peer ratio (the update in reference loops: to
+compare across loaded / idle machines).
 Target: <= 30 us mean at the control rate.  Also runs with NUMBA_DISABLE_JIT=1 (then slow).
 Not a test: no pass/fail.
 """
@@ -112,8 +113,13 @@ def main() -> int:
           f"p99 {np.percentile(tot, 99):.1f} us   (target <= 30 us mean)")
     print(f"  estimator: mean {te.mean():.1f} us; controller: mean {tc.mean():.1f} us")
     print(f"  per-sample best of {args.repeat} replays: mean {best.mean():.1f} us, median {np.median(best):.1f} us")
-    print(f"  python reference loop (sum(range(30))): {python_reference_us():.2f} us "
-          "(~0.6 us on an idle 3 GHz core)")
+    ref = python_reference_us()
+    print(f"  python reference loop (sum(range(30))): {ref:.2f} us (~0.6 us on an idle 3 GHz core)")
+    # the peer ratio: the update's cost in reference loops timed alongside it, which cancels most of
+    # the machine's speed and load; times 0.6 us is the estimate for an idle 3 GHz core
+    ratio = float(np.median(best)) / ref
+    print(f"  peer ratio (best-of-N median / reference loop): {ratio:.1f}  "
+          f"(idle-core estimate {ratio * 0.6:.1f} us)")
     return 0
 
 
