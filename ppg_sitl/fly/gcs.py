@@ -208,6 +208,22 @@ class GcsLink:
                 return ack
         return None
 
+    def command_int(self, command: int, frame: int, p1: float = 0.0, p2: float = 0.0,
+                    p3: float = 0.0, p4: float = 0.0, lat_deg: float = 0.0, lon_deg: float = 0.0,
+                    alt_m: float = 0.0, timeout: float = 1.5, tries: int = 3,
+                    idle: Callable | None = None):
+        """COMMAND_INT (lat/lon as degE7, ``alt_m`` in ``frame``) with re-sends; the COMMAND_ACK
+        or None."""
+        x, y = int(round(lat_deg * 1e7)), int(round(lon_deg * 1e7))
+        for _ in range(tries):
+            self._queue.clear()
+            self.send(M.MAVLink_command_int_message(self.sysid, 1, frame, command, 0, 0,
+                                                    p1, p2, p3, p4, x, y, float(alt_m)))
+            ack = self.wait("COMMAND_ACK", timeout, cond=lambda m: m.command == command, idle=idle)
+            if ack is not None and ack.result != M.MAV_RESULT_IN_PROGRESS:
+                return ack
+        return None
+
     def upload_mission(self, items: list[Item], mission_type: int = 0, timeout: float = 20.0,
                        idle: Callable | None = None) -> int:
         """MISSION_COUNT, then MISSION_ITEM_INT for each MISSION_REQUEST_INT (or the old

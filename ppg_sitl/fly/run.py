@@ -135,9 +135,10 @@ def estimate_timeout_s(mission: Mission, speed_m_s: float = 8.0) -> float:
 
 
 def scenario_items(sc: dict, lat: float, lon: float, alt_msl: float, heading_deg: float) -> list[Item]:
-    """The step scenario as a mission: DO_CHANGE_SPEED to the forward speed, then a far waypoint
-    on the new heading at the new altitude (absolute frame), so that the altitude, speed and
-    heading loops see the paper's three steps at once when AUTO starts."""
+    """What the step commands, as items: DO_CHANGE_SPEED to the forward speed and the far point
+    on the new heading at the new altitude (absolute frame).  ``fly`` sends them as commands
+    (DO_CHANGE_SPEED, then DO_REPOSITION in GUIDED: direct-to the point, so that the heading
+    step is a heading step, not an L1 track to join), and the report draws them."""
     hdg = math.radians(heading_deg + sc["heading_change_deg"])
     leg = sc["leg_m"]
     wlat, wlon = offset_deg(lat, lon, leg * math.cos(hdg), leg * math.sin(hdg))
@@ -289,14 +290,16 @@ def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_lim
             check_alive()
             link.pump(0.05)
             link.heartbeat()
-        # armed before the step's waypoint is placed: arming waits for the estimator (the glide
-        # goes on meanwhile), and the waypoint's bearing is taken from where the step starts
+        # armed before the step's point is placed: arming waits for the estimator (the glide
+        # goes on meanwhile), and the point's bearing is taken from where the step starts
         _arm(link, rec, check_alive, say)
         lat, lon, alt, _, _, _, yaw = rec.last[1:8]
         items = scenario_items(sc, lat, lon, alt, math.degrees(yaw))
         rec.set_items(items, scenario_t0=None)
-    else:
-        rec.set_items(items)
+        _scenario_step(link, rec, items, check_alive, say)
+        _fly_on(m, run, link, rec, sim_limit, wall_end, say)
+        return
+    rec.set_items(items)
 
     # 2. upload (a refused upload is an error: the mission was not flown)
     try:
@@ -311,19 +314,40 @@ def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_lim
     say(f"uploaded {len(items)} items at t={rec.t:.1f} s")
 
     # 3. arm, then AUTO (DO_SET_MODE in PX4's layout; MISSION_START if refused)
-    if m.scenario is None:
-        _arm(link, rec, check_alive, say)
+    _arm(link, rec, check_alive, say)
     ack = link.command_long(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                             PX4_MAIN_AUTO, PX4_AUTO_MISSION, idle=check_alive)
     if ack is None or ack.result != M.MAV_RESULT_ACCEPTED:
         ack = link.command_long(M.MAV_CMD_MISSION_START, 0, 0, idle=check_alive)
     rec.auto_result = None if ack is None else int(ack.result)
     rec.auto_t = rec.t
-    if m.scenario is not None:
-        rec.scenario_t0 = rec.t
     say(f"arm {_result_name(rec.arm_result)}, auto {_result_name(rec.auto_result)} at t={rec.t:.1f} s")
+    _fly_on(m, run, link, rec, sim_limit, wall_end, say)
 
-    # 4. fly
+
+def _scenario_step(link: GcsLink, rec: Recorder, items: list[Item], check_alive, say) -> None:
+    """The paper's step as an operator flies a heading step: DO_CHANGE_SPEED (taken in MANUAL,
+    held from the next automatic mode on), then DO_REPOSITION (COMMAND_INT, absolute altitude,
+    switching to GUIDED) to the far point on the new heading: GUIDED flies direct-to the point
+    (50 m off a line 20 km long is 0.14 degrees of bearing), so the altitude, speed and heading
+    loops see the three steps at the instant GUIDED starts."""
+    spd, pt = items[0], items[1]
+    ack = link.command_long(M.MAV_CMD_DO_CHANGE_SPEED, 0.0, spd.param2, -1.0, idle=check_alive)
+    if ack is None or ack.result != M.MAV_RESULT_ACCEPTED:
+        say(f"DO_CHANGE_SPEED {_result_name(None if ack is None else ack.result)}")
+    ack = link.command_int(M.MAV_CMD_DO_REPOSITION, M.MAV_FRAME_GLOBAL, -1.0,
+                           float(M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE), 0.0, math.nan,
+                           pt.lat_deg, pt.lon_deg, pt.alt_m, idle=check_alive)
+    rec.auto_result = None if ack is None else int(ack.result)
+    rec.auto_t = rec.scenario_t0 = rec.t
+    say(f"arm {_result_name(rec.arm_result)}, guided {_result_name(rec.auto_result)} "
+        f"at t={rec.t:.1f} s")
+
+
+def _fly_on(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_limit: float,
+            wall_end: float, say: Callable[[str], None]) -> None:
+    """4. fly: until the mission (or the scenario's duration) is complete, or a limit."""
+    wall_limit = wall_end - time.monotonic()
     next_say = 0.0
     done_t = None
     while True:
