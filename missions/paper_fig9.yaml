@@ -7,9 +7,9 @@
 #   ppg-sitl fly missions/paper_fig9.yaml --wind 3,270,1 --report out/fig9-wind
 #
 # fly starts the vehicle in its trimmed glide (MANUAL without RC: brakes released, motor off), lets it
-# settle for settle_s, then uploads DO_CHANGE_SPEED(forward_speed_m_s) and a waypoint
-# leg_m away on the new heading at the start altitude + alt_change_m, arms and switches to
-# AUTO: the altitude, speed and heading loops see the three steps at the same instant.
+# settle for settle_s, arms, then sends DO_CHANGE_SPEED(forward_speed_m_s) and DO_REPOSITION
+# (GUIDED, direct-to) to a point leg_m away on the new heading at the start altitude +
+# alt_change_m: the altitude, speed and heading loops see the three steps at the same instant.
 # The report (truth CSV at the physics rate) gives altitude_undershoot_m, final_thrust_N
 # (against trim --forward-speed 8 at the altitude held, trim_thrust_N), final_speed_m_s
 # (u_c from the true state), final_heading_deg and alt_msl_m.
@@ -30,4 +30,4 @@ scenario:
   heading_change_deg: 90.0  # to the right
   duration_s: 60.0          # flown after the step
   final_window_s: 5.0       # final_* figures: means over the last 5 s
-  leg_m: 20000.0            # the waypoint on the new heading (far: the bearing is the heading)
+  leg_m: 20000.0            # the GUIDED point on the new heading (far: the bearing is the heading)
