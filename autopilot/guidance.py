@@ -5,8 +5,8 @@ at the point of the track L1 ahead of it, L1 = period * damping * V_g / pi;
 the course wanted is the bearing of that point, and the heading loop turns the
 vehicle at a rate proportional to the bearing error eta (to first order the
 L1 lateral acceleration 2 V_g^2 sin(eta) / L1).  Far off the track (more than
-L1) it heads for the track square on.  The controller holds a heading, so the
-course wanted is turned into a heading by the wind triangle (crab): with
+L1 / sqrt 2) it intercepts the track at 45 degrees (XT_INTERCEPT_RAD).
+The controller holds a heading, so the course wanted is turned into a heading by the wind triangle (crab): with
 airspeed V_a and the wind W, heading = course - asin(W_cross / V_a), W_cross
 the wind component to the right of the course.  Loiter circles: a vector
 field, the tangent plus atan(radial error / L1) inwards, a slow integral of
@@ -39,6 +39,7 @@ from autopilot.mission import Target
 
 TWO_PI = 2.0 * math.pi
 MIN_FLYING_AIRSPEED = 3.0  #: below this (on the ground, a bad estimate) use CRUISE_SPD, no wind warning
+XT_INTERCEPT_RAD = math.radians(45.0)  #: steepest approach to a track from far off it
 LOITER_KI = 0.05  #: 1/s: the radial-error integral builds up in ~20 s
 
 
@@ -139,10 +140,11 @@ class Guidance:
         xt = -rn * ue + re * un  # right of the track positive
         along = rn * un + re * ue
         l1 = self._l1(vg)
-        if abs(xt) >= l1:  # far off: head for the track at 90 degrees... plus progress
-            aim_along = along
-        else:
-            aim_along = along + math.sqrt(l1 * l1 - xt * xt)
+        # the L1 point on the track, but at least |xt| / tan(XT_INTERCEPT) ahead: far off the track
+        # (more than L1 / sqrt 2 at 45 degrees) it is intercepted at that angle, not square on
+        # (square on, a turn onto a new leg that starts far off it bulges outwards first)
+        ahead = math.sqrt(max(l1 * l1 - xt * xt, 0.0))
+        aim_along = along + max(ahead, abs(xt) / math.tan(XT_INTERCEPT_RAD))
         if along + 0.0 > L:  # past b: aim at b itself
             aim_n, aim_e = b
         else:
