@@ -7,9 +7,18 @@ Definitions (all positions are the true state, from HIL_STATE_QUATERNION):
   to; the target is the next NAV item after the last MISSION_ITEM_REACHED, or
   MISSION_CURRENT's item when that changes later;
 * ``max_cross_track_m`` / ``rms_cross_track_m``: distance from the leg's line,
-  counted from the leg's *capture* (the first sample within 5 m of the line; a
-  leg never captured counts in full); ``max_cross_track_all_m`` includes the
-  turns onto each leg.  Legs to a loiter stop counting within two loiter radii
+  counted from the leg's *capture*: the first sample within 5 m of the line with
+  the ground course within 30 degrees of the leg's, or the end of the turn onto
+  the leg, whichever comes first.  The turn is the one from the ground course the
+  vehicle had when the leg began onto the leg's course; it ends where a turn of
+  radius WP_TURN_RAD meets the leg, WP_TURN_RAD * tan(turn / 2) along it (at
+  most the leg).  A user asks "how far off the line once it has turned onto
+  it", not "how wide was the corner"; a leg that ends inside its turn (a short
+  leg, or one cut short by a loiter) counts nothing.  The first leg (from where
+  the vehicle was when AUTO was sent) counts from its capture only: the vehicle
+  leaves its loiter on whatever course it had, and until its estimator has
+  converged (about 10 s after a start) the autopilot does not steer.  ``max_cross_track_all_m``
+  includes the turns.  Legs to a loiter stop counting within two loiter radii
   of its centre, and the circling after a loiter is reached is reported as
   ``loiter`` (mean radius and the worst deviation after 20 s on the circle);
 * ``max_altitude_error_m``: |altitude - the target item's altitude| from the
@@ -37,6 +46,8 @@ from ppg_sitl.sitl.mavlink.dialect import mavlink as M
 
 EARTH_R = 6378137.0
 CAPTURE_XT_M = 5.0
+CAPTURE_COURSE_RAD = math.radians(30.0)  #: a leg is captured on its line within this of its course
+TURN_RAD_DEFAULT_M = 80.0  #: the autopilot's WP_TURN_RAD default (the turn zone without the param)
 CAPTURE_ALT_M = 2.0
 LOITER_SETTLE_S = 20.0
 STALE_CURRENT_S = 1.5  #: a MISSION_CURRENT naming an earlier item this soon after a switch is stale
@@ -210,6 +221,18 @@ def _targets_over_time(rec: Recorder, items: list[Item], nav_seqs: list[int]):
     return out
 
 
+def _turn_distance(course0: float, leg_course: float, leg_m: float, turn_rad: float) -> float:
+    """Where the turn onto a leg ends, along it: the tangent point of a turn of radius
+    ``turn_rad`` (WP_TURN_RAD) from the ground course the vehicle had when the leg began,
+    turn_rad * tan(turn / 2), at most the leg's length."""
+    if turn_rad <= 0.0 or not math.isfinite(course0):
+        return 0.0
+    turn = abs(math.remainder(leg_course - course0, 2.0 * math.pi))
+    if turn >= math.radians(179.0):
+        return leg_m
+    return min(turn_rad * math.tan(turn / 2.0), leg_m)
+
+
 def _track_metrics(rep: Report, m: Mission, rec: Recorder, st: np.ndarray, loc: Local, home) -> None:
     items = rec.items
     by_seq = {it.seq: it for it in items}
@@ -278,8 +301,17 @@ def _track_metrics(rep: Report, m: Mission, rec: Recorder, st: np.ndarray, loc: 
             keep = np.hypot(n[sel] - tn, e[sel] - te) > 2 * rad
         xa = np.abs(xt[keep])
         xt_all.extend(xa.tolist())
-        cap = np.nonzero(xa <= CAPTURE_XT_M)[0]
-        counted = xa[cap[0]:] if len(cap) else xa
+        # captured: on the line and flying along it (a first leg starts on its own line, at
+        # whatever course the vehicle had); otherwise once past the turn onto the leg
+        vn, ve = st[sel, 4][keep], st[sel, 5][keep]
+        along_ok = (vn * dn + ve * de) >= math.cos(CAPTURE_COURSE_RAD) * np.hypot(vn, ve) * L
+        along = ((n[sel] - pn) * dn + (e[sel] - pe) * de)[keep] / L
+        v0 = st[sel[0], 4:6]
+        course0 = math.atan2(v0[1], v0[0]) if math.hypot(v0[0], v0[1]) > 1.0 else math.nan
+        d_turn = L if prev is None else _turn_distance(
+            course0, math.atan2(de, dn), L, float(rep.params.get("WP_TURN_RAD", TURN_RAD_DEFAULT_M)))
+        cap = np.nonzero(((xa <= CAPTURE_XT_M) & along_ok) | (along >= d_turn))[0]
+        counted = xa[cap[0]:] if len(cap) else xa[:0]  # never captured: all of it was the turn
         xt_cap.extend(counted.tolist())
         legs.append({"to": target, "from": prev, "t0": round(float(t[sel[0]]), 2),
                      "length_m": round(L, 1), "captured": bool(len(cap)),
