@@ -100,6 +100,13 @@ def guidance_param_defs() -> list[ParamDef]:
     return [ParamDef(n, float(v), lo, hi, doc, unit, integer) for n, v, lo, hi, doc, unit, integer in d]
 
 
+#: guidance (crab, wind warning, landing direction) sees the estimated wind low-passed with this time
+#: constant: the raw estimate moves with the vehicle's own heading swing, and a crab taken from it
+#: closes a loop (heading swing -> wind error -> crab -> swing) that held the paper's heading step
+#: 8 deg off (4 deg 1 Hz yaw oscillation); 10 s: 2.6 deg; 30 s: 0.75 deg (0.71 with a fixed heading)
+GUIDANCE_WIND_TAU_S = 30.0
+
+
 class Autopilot:
     control_rate_hz = 50.0
 
@@ -641,7 +648,12 @@ class Autopilot:
         if tg is None:
             return None
         self.guidance.dt_s = dt
-        sp = self.guidance.update(nav, tg, pos)
+        raw = nav.wind_ned_m_s
+        nav.wind_ned_m_s = self._guidance_wind(nav)
+        try:
+            sp = self.guidance.update(nav, tg, pos)
+        finally:
+            nav.wind_ned_m_s = raw
         self._wind(t)
         if tg.kind == "land":
             self._touchdown_check(t, nav, pos)
@@ -651,6 +663,22 @@ class Autopilot:
             sp = Setpoint(sp.alt_msl_m, sp.forward_speed_m_s, sp.heading_rad, False,
                           sp.heading_rate_rad_s, sp.course_mode)
         return sp
+
+    _wind_f = None
+    _wind_t = None
+
+    def _guidance_wind(self, nav):
+        """The estimated wind low-passed (GUIDANCE_WIND_TAU_S, on the estimate's clock); starts,
+        and starts again after a gap of more than 1 s, at the estimate."""
+        t = float(nav.t_s)
+        w = nav.wind_ned_m_s
+        dt = t - self._wind_t if self._wind_t is not None else -1.0
+        if self._wind_f is None or not 0.0 <= dt <= 1.0:
+            self._wind_f = w.copy()
+        else:
+            self._wind_f += (dt / (GUIDANCE_WIND_TAU_S + dt)) * (w - self._wind_f)
+        self._wind_t = t
+        return self._wind_f
 
     _rtl_reported = True
     _had_estimate = False
