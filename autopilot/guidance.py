@@ -40,6 +40,7 @@ from autopilot.mission import Target
 TWO_PI = 2.0 * math.pi
 MIN_FLYING_AIRSPEED = 3.0  #: below this (on the ground, a bad estimate) use CRUISE_SPD, no wind warning
 XT_INTERCEPT_RAD = math.radians(45.0)  #: steepest approach to a track from far off it
+LOITER_LAG_S = 1.1  #: s: the heading loop's lag behind a steadily turning reference
 LOITER_KI = 0.05  #: 1/s: the radial-error integral builds up in ~20 s
 
 
@@ -179,7 +180,9 @@ class Guidance:
         if abs(err) < 0.5 * l1:
             self._loiter_i = max(-0.3 * r, min(0.3 * r, self._loiter_i + err * LOITER_KI * self.dt_s))
         corr = math.atan2(err + self._loiter_i, l1)
-        course = wrap_pi(tangent + direction * corr)
+        # the heading loop follows a turning reference about LOITER_LAG_S late: lead the course by
+        # that much of the feed-forward turn rate (else the integral has to hold ~9 m outside)
+        course = wrap_pi(tangent + direction * corr + ff * LOITER_LAG_S)
         if d > r + 2 * l1:
             ff = 0.0
         return course, err, ff
