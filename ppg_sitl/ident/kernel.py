@@ -29,7 +29,8 @@ import numpy as np
 from numba import njit, prange
 
 from ppg_sitl.model import packing as k
-from ppg_sitl.model.dynamics import IPSPC, ITHPC, N_STATE
+from ppg_sitl.model.dynamics import IPSPC, ITHPC
+from ppg_sitl.model.dynamics9 import payload_outputs9, rk4_step9_into, work9
 from ppg_sitl.model.frames import C_bn_t, T_pc_t, euler_from_C_bn_t, m_v
 from ppg_sitl.model.integrate import rk4_step_into, rk4_work
 from ppg_sitl.model.payload import payload_acceleration_t, payload_kinematics_t
@@ -91,9 +92,11 @@ def _airspeed(X, env):
 
 
 @njit(cache=True)
-def _run_one(X, act, U, throttle, env0, gust, P, xp, h, sub, out):
+def _run_one(X, act, U, throttle, env0, gust, P, xp, h, sub, out, nine):
+    """One candidate along U; ``nine`` selects the 9-DOF (relative-roll) state, step and
+    outputs of :mod:`ppg_sitl.model.dynamics9` instead of the 8-DOF ones."""
     n = U.shape[0]
-    work = rk4_work()
+    work = work9() if nine else rk4_work()
     extra = np.zeros(12)
     env = env0.copy()
     u = np.zeros(3)
@@ -127,11 +130,16 @@ def _run_one(X, act, U, throttle, env0, gust, P, xp, h, sub, out):
         u[1] = act[0]
         u[2] = act[1]
         _thrust_extra(X, F, xp[XP_THR_OFFSET], xp[XP_THR_ANGLE], extra)
-        _outputs(X, u, env, P, extra, out[i])
-        for _ in range(sub):
-            rk4_step_into(X, u, env, P, extra, h, X, work)
+        if nine:
+            payload_outputs9(X, u, env, P, extra, out[i])
+            for _ in range(sub):
+                rk4_step9_into(X, u, env, P, extra, h, X, work)
+        else:
+            _outputs(X, u, env, P, extra, out[i])
+            for _ in range(sub):
+                rk4_step_into(X, u, env, P, extra, h, X, work)
         ok = True
-        for j in range(N_STATE):
+        for j in range(X.shape[0]):
             if not math.isfinite(X[j]):
                 ok = False
         if not ok:
@@ -156,6 +164,7 @@ def replay_batch(X0, ACT, U, throttle, ENV, GUST, PP, XP, h, sub):
     out = np.empty((N, n, N_CH))
     ok = np.zeros(N, dtype=np.bool_)
     for c in prange(N):
-        ok[c] = _run_one(X0[c], ACT[c], U, throttle, ENV[c], GUST, PP[c], XP[c], h, sub, out[c])
+        ok[c] = _run_one(X0[c], ACT[c], U, throttle, ENV[c], GUST, PP[c], XP[c], h, sub, out[c],
+                         False)
     return out, ok
 
