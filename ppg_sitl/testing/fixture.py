@@ -61,7 +61,8 @@ def mode_main_sub(name: str) -> tuple[int, int]:
     return PX4_MODES[name.upper()]
 
 
-def _free_port() -> int:
+def free_udp_port() -> int:
+    """A loopback UDP port free at the time of the call."""
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
@@ -77,7 +78,7 @@ class Vehicle:
                  instance: int = 0):
         from pymavlink import mavutil
 
-        self.port = _free_port()
+        self.port = free_udp_port()
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}", source_system=255,
                                                source_component=190, dialect="development")
         with contextlib.suppress(OSError):

@@ -8,7 +8,6 @@
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -19,14 +18,7 @@ from pymavlink import mavutil  # noqa: E402
 
 from ppg_sitl.sitl.child import child_launch  # noqa: E402
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M  # noqa: E402
-
-
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+from ppg_sitl.testing.fixture import free_udp_port  # noqa: E402,F401 (re-exported)
 
 
 class SitlVehicle:
