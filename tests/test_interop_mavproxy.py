@@ -8,15 +8,11 @@ the truth (HIL_STATE_QUATERNION) and the mission events.  The vehicle runs at
 
 from __future__ import annotations
 
-import importlib.util
-import os
-
 import pytest
 
-if importlib.util.find_spec("MAVProxy") is None:
-    if os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no"):
-        pytest.fail("MAVProxy is not installed, and CI is set (pip install -e '.[test]')", pytrace=False)
-    pytest.skip("MAVProxy is not installed (CI unset: skipped locally)", allow_module_level=True)
+from tests.optional_deps import require_module  # noqa: E402
+
+require_module("MAVProxy", "MAVProxy")
 
 from ppg_sitl.fly.missionfile import write_wpl  # noqa: E402
 from ppg_sitl.testing.sitl_vehicle import free_udp_port  # noqa: E402

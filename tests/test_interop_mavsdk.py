@@ -10,7 +10,6 @@ vehicle's GCS port reads the truth and the mission events.
 from __future__ import annotations
 
 import asyncio
-import importlib.util
 import json
 import os
 import subprocess
@@ -88,10 +87,9 @@ if __name__ == "__main__":
 # ---------------------------------------------------------------------------- the test (parent)
 import pytest  # noqa: E402
 
-if importlib.util.find_spec("mavsdk") is None:
-    if os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no"):
-        pytest.fail("mavsdk is not installed, and CI is set (pip install -e '.[test]')", pytrace=False)
-    pytest.skip("mavsdk is not installed (CI unset: skipped locally)", allow_module_level=True)
+from tests.optional_deps import require_module  # noqa: E402
+
+require_module("mavsdk", "mavsdk")
 
 from ppg_sitl.testing.sitl_vehicle import free_udp_port  # noqa: E402
 from tests.interop_helpers import (  # noqa: E402
