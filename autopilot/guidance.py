@@ -182,9 +182,9 @@ class Guidance:
         corr = math.atan2(err + self._loiter_i, l1)
         # the heading loop follows a turning reference about LOITER_LAG_S late: lead the course by
         # that much of the feed-forward turn rate (else the integral has to hold ~9 m outside)
-        course = wrap_pi(tangent + direction * corr + ff * LOITER_LAG_S)
         if d > r + 2 * l1:
-            ff = 0.0
+            ff = 0.0  # far off the circle (a GUIDED point km away): no turn to lead
+        course = wrap_pi(tangent + direction * corr + ff * LOITER_LAG_S)
         return course, err, ff
 
     # ------------------------------------------------------------------ update
