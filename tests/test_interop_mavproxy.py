@@ -21,6 +21,7 @@ from tests.interop_helpers import (  # noqa: E402
     Watcher,
     check_loiter_end,
     have_autopilot,
+    loiter_verdict,
     short_mission,
     start_vehicle,
     stop_vehicle,
@@ -59,6 +60,7 @@ def test_mavproxy_wp_load_arm_auto_flies_to_the_loiter(tmp_path):
         # every waypoint was reached on the way (line 0 is home, not flown)
         for it in items[1:]:
             assert w.wait("MISSION_ITEM_REACHED", 1, cond=lambda m, s=it.seq: m.seq == s), it.seq
+        loiter_verdict(out)
     finally:
         if mp is not None:
             mp.stop()

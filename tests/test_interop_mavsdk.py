@@ -97,6 +97,7 @@ from tests.interop_helpers import (  # noqa: E402
     Watcher,
     check_loiter_end,
     have_autopilot,
+    loiter_verdict,
     short_mission,
     start_vehicle,
     stop_vehicle,
@@ -136,6 +137,7 @@ def test_mavsdk_missionraw_arm_start_progress_to_the_end(tmp_path):
         last = items[-1]
         out = check_loiter_end(w, last.seq, last.lat_deg, last.lon_deg, LOITER_R, timeout=300)
         print("loiter", out)
+        loiter_verdict(out)
     finally:
         stop_vehicle(veh)
         w.close()

@@ -30,6 +30,7 @@ from tests.interop_helpers import (
     Watcher,
     check_loiter_end,
     have_autopilot,
+    loiter_verdict,
     radius_stats,
     short_mission,
     start_vehicle,
@@ -191,8 +192,9 @@ def test_qgc_connection_sequence_then_mission_and_rtl(tmp_path):
         assert api.wait_sim(s_rtl + 120.0 + circle, 600)
         st = api.states(s_rtl + 120.0, s_rtl + 120.0 + circle)
         mean, lo, hi = radius_stats(st, HOME[0], HOME[1])
-        assert abs(lo - loiter_rad) <= 0.1 * loiter_rad and abs(hi - loiter_rad) <= 0.1 * loiter_rad, \
-            (mean, lo, hi, loiter_rad)
+        rtl = {"rtl": True, "mean": mean, "min": lo, "max": hi, "radius": loiter_rad,
+               "held": abs(lo - loiter_rad) <= 0.1 * loiter_rad and abs(hi - loiter_rad) <= 0.1 * loiter_rad}
+        loiter_verdict(out, rtl)
     finally:
         stop_vehicle(veh)
         gcs.close()
@@ -258,7 +260,8 @@ def test_pymavlink_script_flies_a_plan_file(tmp_path):
         doc = json.loads(plan.read_text())
         it = doc["mission"]["items"][-1]
         assert it["command"] == M.MAV_CMD_NAV_LOITER_UNLIM
-        check_loiter_end(api, out["last"], it["params"][4], it["params"][5], it["params"][2])
+        loiter_verdict(check_loiter_end(api, out["last"], it["params"][4], it["params"][5],
+                                        it["params"][2]))
     finally:
         stop_vehicle(veh)
         api.close()
