@@ -76,10 +76,22 @@ class QgcLike:
                 return m
         return None
 
-    def cmd(self, command: int, *p: float, timeout: float = 5.0):
+    def drain(self, max_s: float = 10.0) -> None:
+        """Read what queued while the test watched another link (a timeout, not a threshold)."""
+        deadline = time.monotonic() + max_s
+        while time.monotonic() < deadline and self.conn.recv_match(blocking=False) is not None:
+            pass
+
+    def cmd(self, command: int, *p: float, timeout: float = 5.0, tries: int = 4):
+        """COMMAND_LONG, resent with an incremented confirmation until ACKed, as QGC does."""
+        self.drain()
         pp = list(p) + [0.0] * (7 - len(p))
-        self.mav.command_long_send(1, 1, command, 0, *pp)
-        return self.recv("COMMAND_ACK", timeout, cond=lambda m: m.command == command)
+        for confirmation in range(tries):
+            self.mav.command_long_send(1, 1, command, confirmation, *pp)
+            ack = self.recv("COMMAND_ACK", timeout, cond=lambda m: m.command == command)
+            if ack is not None:
+                return ack
+        return None
 
     def param_download(self, drop_every: int = 7) -> dict[str, float]:
         """PARAM_REQUEST_LIST, then PARAM_REQUEST_READ by index for each index missing (here every
