@@ -5,8 +5,8 @@ Reentrant and without global state: every call binds its own free UDP port on
 starts its own vehicle process in its own process group and log directory, and
 kills that group whatever happens (normal end, exception, KeyboardInterrupt,
 interpreter exit via atexit, and on Linux the parent's death via
-PR_SET_PDEATHSIG).  The vehicle is also started with ``--duration`` a little
-beyond the flight's simulated time limit, so it stops by itself in any case.
+PR_SET_PDEATHSIG).  The vehicle is also started with ``--duration`` beyond the
+flight's simulated time limit (by SETUP_SLACK_SIM_S), so it stops by itself in any case.
 """
 
 from __future__ import annotations
@@ -42,6 +42,12 @@ POLL_S = 0.02  #: the flight loop's period (wall); the socket buffer holds secon
 ARM_WAIT_S = 120.0  #: simulated seconds of refused arming before flying on disarmed
 STARTUP_WALL_S = 180.0  #: a cold compiled-kernel cache takes ~25-60 s to the first packet on a loaded machine
 EARTH_R = 6378137.0
+
+
+#: simulated seconds the vehicle may fly before AUTO on top of the flight's limit: at --speedup
+#: max the simulation does not wait for the upload, so a slow (loaded) client's start-up, upload
+#: and arming can take many simulated minutes (the stand-in runs ~160x real time)
+SETUP_SLACK_SIM_S = 3600.0
 
 
 class FlyError(RuntimeError):
@@ -196,7 +202,7 @@ def fly(mission, *, speedup: float = math.inf, params: dict | None = None, seed:
     args = ["--gcs-port", str(link.port), "--api-port", "0", "--instance", "0",
             "--speedup", "max" if not math.isfinite(speedup) else f"{speedup:g}",
             "--seed", str(int(seed)), "--log-dir", str(work),
-            "--duration", f"{sim_limit + 60.0:.3f}"]
+            "--duration", f"{sim_limit + SETUP_SLACK_SIM_S:.3f}"]
     veh = vehicle or m.vehicle
     if veh:
         args += ["--vehicle", str(veh)]
