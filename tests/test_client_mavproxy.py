@@ -12,7 +12,6 @@ state directory and the logs are all in a temporary directory.
 from __future__ import annotations
 
 import collections
-import importlib.util
 import math
 import os
 import re
@@ -24,11 +23,9 @@ from pathlib import Path
 
 import pytest
 
-if importlib.util.find_spec("MAVProxy") is None:
-    # CI installs the test extras: there a missing client is a broken install, not a reason to skip
-    if os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no"):
-        pytest.fail("MAVProxy is not installed, and CI is set (pip install -e '.[test]')", pytrace=False)
-    pytest.skip("MAVProxy is not installed (CI unset: skipped locally)", allow_module_level=True)
+from tests.optional_deps import require_module
+
+require_module("MAVProxy", "MAVProxy")  # a skip locally, a failure under CI
 
 os.environ.setdefault("MAVLINK20", "1")
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import asyncio
 import enum
-import importlib.util
 import json
 import math
 import os
@@ -185,11 +184,9 @@ if __name__ == "__main__":
 # ---------------------------------------------------------------------------- the tests (parent)
 import pytest  # noqa: E402
 
-if importlib.util.find_spec("mavsdk") is None:
-    # CI installs the test extras: there a missing client is a broken install, not a reason to skip
-    if os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no"):
-        pytest.fail("mavsdk is not installed, and CI is set (pip install -e '.[test]')", pytrace=False)
-    pytest.skip("mavsdk is not installed (CI unset: skipped locally)", allow_module_level=True)
+from tests.optional_deps import require_module  # noqa: E402
+
+require_module("mavsdk", "mavsdk")  # a skip locally, a failure under CI
 
 from ppg_sitl.testing.sitl_vehicle import SitlVehicle, free_udp_port  # noqa: E402
 

@@ -23,9 +23,7 @@ download must round-trip.
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import os
 import random
 import re
 import socket
@@ -521,10 +519,11 @@ def test_raw_frames_are_what_pymavlink_parses():
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(importlib.util.find_spec("atheris") is None and not os.environ.get("CI"),
-                    reason="atheris is not installed")
 def test_coverage_guided_fuzz_of_parse_and_dispatch(tmp_path):
     """atheris (libFuzzer) on the parse/dispatch path for a bounded time: no crash (see below)."""
+    from tests.optional_deps import require_module  # (here: the file also runs as the fuzzer)
+
+    require_module("atheris", "atheris")  # a skip locally, a failure under CI
     corpus = tmp_path / "corpus"
     corpus.mkdir()
     cp = subprocess.run([sys.executable, __file__, "atheris", "-max_total_time=45", "-seed=1",

@@ -108,14 +108,13 @@ if __name__ == "__main__":
 
 
 # ---------------------------------------------------------------------------- the tests
-import importlib.util  # noqa: E402
-
 import pytest  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M  # noqa: E402
 from ppg_sitl.testing.relay import LossyRelay  # noqa: E402
 from ppg_sitl.testing.sitl_vehicle import SitlVehicle, free_udp_port  # noqa: E402
+from tests.optional_deps import require_module  # noqa: E402
 
 
 class QgcLikeClient:
@@ -284,11 +283,10 @@ def test_qgc_like_client_uploads_and_downloads_through_a_lossy_link(lossy_vehicl
         client.close()
 
 
-@pytest.mark.skipif(importlib.util.find_spec("mavsdk") is None and not os.environ.get("CI"),
-                    reason="mavsdk is not installed")
 @pytest.mark.slow  # a vehicle subprocess and MAVSDK; ~40 s each
 @pytest.mark.parametrize("loss, seed", [(0.2, 5), (0.3, 6), (0.1, 4)])
 def test_mavsdk_uploads_and_downloads_through_a_lossy_link(lossy_vehicle, tmp_path, loss, seed):
+    require_module("mavsdk", "mavsdk")  # a skip locally, a failure under CI
     v, relay, port = lossy_vehicle(loss, seed)
     rounds = 3
     env = dict(os.environ, HOME=str(tmp_path))
