@@ -15,15 +15,13 @@ import math
 from pathlib import Path
 
 import numpy as np
-from numba import njit
 
 from ppg_sitl.analysis.trim import trim_glide
 from ppg_sitl.model import dynamics9 as d9
-from ppg_sitl.model.frames import C_bn, T_pc, T_pc_t, euler_from_C_bn_t, m_v
-from ppg_sitl.model.integrate import rk4_step_into, rk4_work
+from ppg_sitl.model import loop
+from ppg_sitl.model.dynamics import N_STATE
+from ppg_sitl.model.frames import C_bn, T_pc
 from ppg_sitl.model.model import Model
-from ppg_sitl.model.packing import G0, L_C, L_P
-from ppg_sitl.model.payload import payload_acceleration_t, payload_kinematics_t
 
 AMPLITUDE = 0.1   # brake deflection of the built-in manoeuvres
 START_S = 2.0
@@ -120,9 +118,10 @@ def simulate(model: Model, duration_s: float, maneuver: str = "differential-impu
     computed (the first call with no rows): :func:`simulate_to_csv` writes them meanwhile.
 
     The inputs of every physics step are built first (vectorised); the steps, the actuator
-    lags, the thrust-line loads and the output rows then run in one compiled loop
-    (:func:`_run`).  A vehicle whose extensions give a relative-roll joint (``k_roll`` > 0)
-    flies the 9-DOF model of :mod:`ppg_sitl.model.dynamics9`.
+    lags, the thrust-line loads and the output records then run in the compiled loop shared
+    with the identification replay (:func:`ppg_sitl.model.loop.run_inputs`).  A vehicle whose
+    extensions give a relative-roll joint (``k_roll`` > 0) flies the 9-DOF model of
+    :mod:`ppg_sitl.model.dynamics9`.
     """
     ext = model.vehicle.extensions
     wind = np.array([ext.wind_n_m_s, ext.wind_e_m_s, ext.wind_d_m_s], float)
@@ -143,28 +142,34 @@ def simulate(model: Model, duration_s: float, maneuver: str = "differential-impu
     nine = k_roll > 0.0
     P = d9.pack9(model.P, k_roll, float(getattr(ext, "c_roll", 0.0) or 0.0)) if nine else model.P
     X0 = d9.state9(X) if nine else X
-    lags = np.array([ext.motor_tau_s, ext.brake_tau_s, ext.brake_tau_s], float)
-    thr = np.array([ext.thrust_offset_m, math.radians(ext.thrust_angle_deg)], float)
+    xp = np.zeros(loop.N_XP)
+    xp[loop.XP_BRAKE_TAU] = ext.brake_tau_s
+    xp[loop.XP_MOTOR_TAU] = ext.motor_tau_s
+    xp[loop.XP_THR_OFFSET] = ext.thrust_offset_m
+    xp[loop.XP_THR_ANGLE] = math.radians(ext.thrust_angle_deg)
     imu_rot = C_bn(*np.radians(ext.imu_misalignment_deg))
     bias = np.concatenate([np.array(ext.acc_bias_m_s2, float), np.array(ext.gyro_bias_rad_s, float)])
     n_rows = n // every + 1
     names = COLUMNS + (COLUMNS9 if nine else [])
     rows = np.empty((n_rows, len(names)))
+    rec = np.empty((n_rows, 3 + len(X0) + loop.N_CH))  # the loop's records: u, X, channels
+    t_rows = t[::every]
     P = np.ascontiguousarray(P)
     base = np.ascontiguousarray(model.extra, float)
-    applied = U[0].copy()
-    extra = base.copy()
+    act = np.array([U[0, 1], U[0, 2], U[0, 0]])  # the lagged inputs start at the first ones
     # in blocks of whole output intervals; while the compiled loop (no GIL) runs block k + 1 in a
     # worker thread, ``sink`` (the CSV writer) formats block k
     block = every * max(1, CHUNK_STEPS // every)
     spans = [(a, min(a + block, n + 1)) for a in range(0, n + 1, block)]
 
     def run(a, b):
-        code = _run(X0, U, t, env, P, base, dt, every, lags, thr, imu_rot, bias, nine, rows,
-                    a, b, n, applied, extra)
+        code = loop.run_inputs(X0, act, U, False, env, NO_GUST, P, xp, base, dt, 1, every, n,
+                               a, b, nine, True, rec)
         if code >= 0:
             raise RuntimeError(f"simulation left the model's domain at t = {t[code]:.2f} s")
-        return (a + every - 1) // every, (b + every - 1) // every
+        r0, r1 = (a + every - 1) // every, (b + every - 1) // every
+        _rows(rec[r0:r1], t_rows[r0:r1], imu_rot, bias, nine, rows[r0:r1])
+        return r0, r1
 
     if sink is None:
         for a, b in spans:
@@ -184,89 +189,25 @@ def simulate(model: Model, duration_s: float, maneuver: str = "differential-impu
 
 
 CHUNK_STEPS = 16384  #: physics steps per block of simulate's compiled loop
+NO_GUST = np.zeros((0, 3))
 
 
-@njit(cache=True)
-def _thrust_loads_into(X, F, offset, angle, base, extra):
-    """``base`` plus the loads of :func:`_thrust_line_loads` into ``extra``."""
-    ca, sa = math.cos(angle), math.sin(angle)
-    d = m_v(T_pc_t(X[8], X[9]), (F * (ca - 1.0), 0.0, -F * sa))
-    for j in range(12):
-        extra[j] = base[j]
-    extra[6] += d[0]
-    extra[7] += d[1]
-    extra[8] += d[2]
-    extra[10] += offset * F * ca
-
-
-@njit(cache=True)
-def _row(X, u, env, P, extra, t, imu_rot, bias, nine, o, row):
-    """One output row: t, u, the state, payload Euler angles, specific force, angular rate."""
-    row[0] = t
+def _rows(rec, t, imu_rot, bias, nine, rows) -> None:
+    """Output rows from the loop's records (u, X, channels): t, u, the state, payload Euler
+    angles, and the specific force and angular rate an IMU turned by ``imu_rot`` reads."""
+    nx = d9.N_STATE9 if nine else N_STATE
+    ch = rec[:, 3 + nx:]
+    rows[:, 0] = t
+    rows[:, 1:20] = rec[:, 0:19]  # u (3), X[0:16]
+    rows[:, 20:23] = ch[:, 6:9]
     for j in range(3):
-        row[1 + j] = u[j]
-    for j in range(16):
-        row[4 + j] = X[j]
+        rows[:, 23 + j] = (imu_rot[j, 0] * ch[:, 3] + imu_rot[j, 1] * ch[:, 4]
+                           + imu_rot[j, 2] * ch[:, 5]) + bias[j]
+        rows[:, 26 + j] = (imu_rot[j, 0] * ch[:, 0] + imu_rot[j, 1] * ch[:, 1]
+                           + imu_rot[j, 2] * ch[:, 2]) + bias[3 + j]
     if nine:
-        d9.payload_outputs9(X, u, env, P, extra, o)
-        row[29] = X[d9.IPPC]
-        row[30] = X[d9.IPHPC]
-        e = (o[6], o[7], o[8])
-        f = (o[3], o[4], o[5])
-        w = (o[0], o[1], o[2])
-    else:
-        l_c, l_p = P[L_C], P[L_P]
-        a = payload_acceleration_t(X, u, env, P, extra, l_c, l_p)
-        _, _, C_pn, w, _ = payload_kinematics_t(X, l_c, l_p)
-        f = m_v(C_pn, (a[0], a[1], a[2] - G0))
-        e = euler_from_C_bn_t(C_pn)
-    for j in range(3):
-        row[20 + j] = e[j]
-        row[23 + j] = (imu_rot[j, 0] * f[0] + imu_rot[j, 1] * f[1] + imu_rot[j, 2] * f[2]) + bias[j]
-        row[26 + j] = (imu_rot[j, 0] * w[0] + imu_rot[j, 1] * w[1] + imu_rot[j, 2] * w[2]) \
-            + bias[3 + j]
-
-
-@njit(cache=True, nogil=True)
-def _run(X, U, t, env, P, base_extra, dt, every, lags, thr, imu_rot, bias, nine, rows, i0, i1, n,
-         applied, extra):
-    """Steps i0 .. i1 - 1 of the open-loop run (of n), compiled: returns -1, or the step at
-    which the state stopped being finite.  ``rows`` receives every ``every``-th step's output
-    row; X, ``applied`` (the lagged inputs) and ``extra`` carry over between calls."""
-    work = rk4_work()
-    work9 = d9.work9()
-    u = np.empty(3)
-    o = np.empty(16)
-    lagged = lags[0] > 0.0 or lags[1] > 0.0
-    thrust_line = thr[0] != 0.0 or thr[1] != 0.0
-    gain = np.empty(3)
-    for j in range(3):
-        gain[j] = 1.0 - math.exp(-dt / lags[j]) if lags[j] > 0.0 else 1.0
-    r = (i0 + every - 1) // every
-    for i in range(i0, i1):
-        for j in range(3):
-            u[j] = U[i, j]
-        if lagged:
-            for j in range(3):
-                if lags[j] <= 0.0:
-                    applied[j] = u[j]
-                else:
-                    applied[j] = applied[j] + (u[j] - applied[j]) * gain[j]
-                u[j] = applied[j]
-        if thrust_line:
-            _thrust_loads_into(X, u[0], thr[0], thr[1], base_extra, extra)
-        if i % every == 0:
-            _row(X, u, env, P, extra, t[i], imu_rot, bias, nine, o, rows[r])
-            r += 1
-        if i < n:
-            if nine:
-                d9.rk4_step9_into(X, u, env, P, extra, dt, X, work9)
-            else:
-                rk4_step_into(X, u, env, P, extra, dt, X, work)
-            for j in range(X.shape[0]):
-                if not math.isfinite(X[j]):
-                    return i
-    return -1
+        rows[:, 29] = rec[:, 3 + d9.IPPC]
+        rows[:, 30] = rec[:, 3 + d9.IPHPC]
 
 
 def _thrust_line_loads(X, thrust_N, offset_m, angle_deg) -> np.ndarray:

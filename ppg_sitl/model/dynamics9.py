@@ -79,6 +79,7 @@ from ppg_sitl.model.frames import (
     v_cross,
     v_scale,
 )
+from ppg_sitl.model.payload import sensor_channels_into
 
 IPPC = 16          #: relative roll rate phi_pc_dot
 IPHPC = 17         #: relative roll phi_pc
@@ -320,15 +321,4 @@ def payload_outputs9(X, u, env, P, extra, o):
     f = (C_pn[0] * a[0] + C_pn[1] * a[1] + C_pn[2] * a[2],
          C_pn[3] * a[0] + C_pn[4] * a[1] + C_pn[5] * a[2],
          C_pn[6] * a[0] + C_pn[7] * a[1] + C_pn[8] * a[2])
-    e = euler_from_C_bn_t(C_pn)
-    for j in range(3):
-        o[j] = w_p[j]
-        o[3 + j] = f[j]
-        o[6 + j] = e[j]
-        o[9 + j] = X[13 + j] + r_ned[j]
-        o[12 + j] = v_ned[j]
-    W = (C_cn[0] * env[1] + C_cn[1] * env[2] + C_cn[2] * env[3],
-         C_cn[3] * env[1] + C_cn[4] * env[2] + C_cn[5] * env[3],
-         C_cn[6] * env[1] + C_cn[7] * env[2] + C_cn[8] * env[3])
-    vr0, vr1, vr2 = X[0] - W[0], X[1] - W[1], X[2] - W[2]
-    o[15] = math.sqrt(vr0 * vr0 + vr1 * vr1 + vr2 * vr2)
+    sensor_channels_into(X, w_p, f, euler_from_C_bn_t(C_pn), r_ned, v_ned, C_cn, env, o)

@@ -13,7 +13,19 @@ import numpy as np
 from numba import njit
 
 from ppg_sitl.model.dynamics import IN, IPHI, IPSI, IPSPC, IQPC, IRPC, ITHE, ITHPC, derivatives
-from ppg_sitl.model.frames import C_bn, C_bn_t, T_pc, T_pc_t, cross, mt_m, mt_v, v3, v_add, v_cross
+from ppg_sitl.model.frames import (
+    C_bn,
+    C_bn_t,
+    T_pc,
+    T_pc_t,
+    cross,
+    m_v,
+    mt_m,
+    mt_v,
+    v3,
+    v_add,
+    v_cross,
+)
 
 
 @njit(cache=True)
@@ -107,6 +119,22 @@ def payload_acceleration_t(X, u, env, P, extra, l_c, l_p):
         Xs[i] = X[i] - h * Xd[i]
     vm1 = payload_kinematics_t(Xs, l_c, l_p)[1]
     return ((vp1[0] - vm1[0]) / (2.0 * h), (vp1[1] - vm1[1]) / (2.0 * h), (vp1[2] - vm1[2]) / (2.0 * h))
+
+
+@njit(cache=True)
+def sensor_channels_into(X, w_p, f, e, r_ned, v_ned, C_cn, env, o):
+    """The 16 sensor channels of the replay loop (:mod:`ppg_sitl.model.loop`) into ``o``:
+    payload gyro 3, specific force 3, Euler angles 3, position NED 3 (X[13:16] + r_ned),
+    velocity NED 3, and the canopy airspeed (the wind env[1:4] turned by C_cn, 9 entries)."""
+    for j in range(3):
+        o[j] = w_p[j]
+        o[3 + j] = f[j]
+        o[6 + j] = e[j]
+        o[9 + j] = X[13 + j] + r_ned[j]
+        o[12 + j] = v_ned[j]
+    W = m_v(C_cn, (env[1], env[2], env[3]))
+    vr0, vr1, vr2 = X[0] - W[0], X[1] - W[1], X[2] - W[2]
+    o[15] = math.sqrt(vr0 * vr0 + vr1 * vr1 + vr2 * vr2)
 
 
 @njit(cache=True)
