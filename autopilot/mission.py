@@ -2,8 +2,8 @@
 
 Items are MISSION_ITEM_INT records (``seq, frame, command, current,
 autocontinue, param1..4, x, y, z, mission_type``; x/y latitude/longitude
-* 1e7), as the vehicle's MissionStore keeps them; :class:`Item` is the same
-record for missions read from files.
+* 1e7), as the vehicle's MissionStore keeps them; :data:`Item` is that record
+(:class:`ppg_sitl.sitl.mavlink.mission_item.MissionItem`), also for missions read from files.
 
 Flown (:data:`SUPPORTED_COMMANDS`, anything else is refused at upload with
 MAV_MISSION_UNSUPPORTED): NAV_WAYPOINT (param2 acceptance radius, 0 = WP_RADIUS),
@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M
+from ppg_sitl.sitl.mavlink.mission_item import MissionItem
 
 EARTH_R_M = 6378137.0
 
@@ -63,31 +64,7 @@ LOITER_COMMANDS = frozenset({NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME
 ALT_REACHED_M = 5.0  #: NAV_TAKEOFF / NAV_LOITER_TO_ALT: the altitude is reached within this
 
 
-@dataclass(frozen=True)
-class Item:
-    """One mission item, the fields of MISSION_ITEM_INT."""
-
-    seq: int
-    frame: int
-    command: int
-    current: int
-    autocontinue: int
-    param1: float
-    param2: float
-    param3: float
-    param4: float
-    x: int  #: latitude * 1e7
-    y: int  #: longitude * 1e7
-    z: float
-    mission_type: int = 0
-
-    @property
-    def lat_deg(self) -> float:
-        return self.x * 1e-7
-
-    @property
-    def lon_deg(self) -> float:
-        return self.y * 1e-7
+Item = MissionItem  #: the store's record (ppg_sitl.sitl.mavlink.mission_item), also for files
 
 
 # ---------------------------------------------------------------- geometry

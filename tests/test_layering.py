@@ -31,6 +31,7 @@ AUTOPILOT_SHARED = {
     "ppg_sitl",
     "ppg_sitl.sitl.mavlink.dialect",
     "ppg_sitl.sitl.mavlink.inputs",
+    "ppg_sitl.sitl.mavlink.mission_item",
     "ppg_sitl.sitl.mavlink.param_protocol",
     "ppg_sitl.sitl.mavlink.modes",
 }

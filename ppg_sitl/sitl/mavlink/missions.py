@@ -25,28 +25,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 
 from ppg_sitl.sitl.mavlink.dialect import mavlink
+from ppg_sitl.sitl.mavlink.mission_item import MissionItem
 
 M = mavlink
-
-
-@dataclass(frozen=True)
-class MissionItem:
-    seq: int
-    frame: int
-    command: int
-    current: int
-    autocontinue: int
-    param1: float
-    param2: float
-    param3: float
-    param4: float
-    x: int  #: latitude * 1e7 (or local x)
-    y: int  #: longitude * 1e7
-    z: float
-    mission_type: int = 0
 
 
 class MissionStore:
