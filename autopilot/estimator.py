@@ -91,6 +91,29 @@ def _quat_from_euler(roll, pitch, yaw) -> np.ndarray:
                      cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
 
 
+_warm = False
+
+
+def warm_kernels() -> None:
+    """Load (or compile) the filter's kernels once per process, with the argument types the
+    filter passes (C-contiguous float64 arrays, floats), so that their first call in a flight
+    does not load them inside the control loop (~0.1-2 s on a loaded machine)."""
+    global _warm
+    if _warm:
+        return
+    _warm = True
+    x = np.zeros(K.N_X)
+    x[K.IQ] = 1.0
+    P = np.eye(K.N_ERR)
+    dx = np.zeros(K.N_ERR)
+    v3 = np.array([0.0, 0.0, -K.G])
+    prm = np.ones(K.N_PRM)  # positive noises and gate (no division by zero)
+    K.dcm(x[K.IQ:K.IQ + 4])
+    K.imu_step(x, P, dx, v3, v3, v3, v3, 0.02, v3, 0.0, 0.0, prm)
+    K.gps_step(x, P, dx, np.zeros(2), np.zeros(3), 1.0, 1.0, 5.0)
+    K.outputs(x, P, v3, np.empty(K.N_OUT))
+
+
 class Estimator:
     """EKF of attitude, position, velocity, gyro bias and wind (see the module docstring).
 
@@ -100,6 +123,7 @@ class Estimator:
     """
 
     def __init__(self, params: dict[str, float] | None = None, origin: tuple | None = None):
+        warm_kernels()
         self.params = estimator_defaults()
         if params:
             self.set_params(params)
