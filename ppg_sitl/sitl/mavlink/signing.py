@@ -13,7 +13,10 @@ Where the key comes from:
   derives its key the same way, so the same passphrase works on both ends);
 * a ``SETUP_SIGNING`` message addressed to the vehicle (MAVProxy's
   ``signing setup``): it sets the key and the timestamp; an all-zero key with
-  a zero timestamp turns signing off.  SETUP_SIGNING is never logged.
+  a zero timestamp turns signing off.  SETUP_SIGNING is never logged.  One sent
+  to the broadcast system id 0 is refused, and while a key is set only a
+  SETUP_SIGNING signed with that key is applied (the key travels in plain text:
+  the MAVLink guide asks for an addressed message over a secure link).
 
 With a key, incoming packets must be signed with it (``--signing-allow-unsigned``
 relaxes this); RADIO_STATUS, which radios inject unsigned, is always accepted.
@@ -90,7 +93,16 @@ class Signing:
             self._configure(codec, outgoing, ts)
 
     def setup_signing(self, msg) -> str:
-        """Apply a SETUP_SIGNING message; returns what happened, for the event log."""
+        """Apply a SETUP_SIGNING message; returns what happened, for the event log.
+
+        Refused (the key kept): one sent to the broadcast system (target_system 0; the
+        MAVLink guide: SETUP_SIGNING is never broadcast), and, while a key is set, one that
+        did not come signed with it (an unsigned packet let in by ``allow_unsigned``): only
+        a link that is already secured by the key may change or remove it."""
+        if int(msg.target_system) == 0:
+            return "SETUP_SIGNING refused: broadcast (target_system 0), it must be addressed"
+        if self.key is not None and not msg.get_signed():
+            return "SETUP_SIGNING refused: not signed with the current key"
         key = bytes(bytearray(msg.secret_key))
         ts = int(msg.initial_timestamp)
         if not any(key) and ts == 0:
