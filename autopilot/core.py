@@ -70,6 +70,20 @@ GUIDANCE_RATE_HZ = 10.0  #: mode targets, mission sequencing and guidance (the l
 _MANUAL = object()  #: _navigate's answer in MANUAL: the RC / servo inputs go through
 
 
+#: the attitude hold before the estimate converges needs the filter's attitude 1-sigma below this
+#: (it starts at 3 deg roll/pitch and 10 deg yaw from the accelerometer and magnetometer)
+HOLD_ATT_SIGMA_RAD = math.radians(15.0)
+HOLD_MIN_AIRSPEED_M_S = 3.0
+
+
+def _attitude_usable(nav) -> bool:
+    """An attitude within HOLD_ATT_SIGMA_RAD, an altitude and an airspeed reading (the speed loop
+    engaged on a pitot not read yet, 0 m/s, kicked both brakes to full travel)."""
+    s = getattr(nav, "att_sigma_rad", math.inf)
+    return (s < HOLD_ATT_SIGMA_RAD and math.isfinite(float(nav.alt_msl_m)) and math.isfinite(float(nav.yaw))
+            and float(getattr(nav, "airspeed_m_s", 0.0)) > HOLD_MIN_AIRSPEED_M_S)
+
+
 def guidance_param_defs() -> list[ParamDef]:
     """The guidance / mission / failsafe parameters (name, default, min, max, doc, unit, integer)."""
     d = [
@@ -587,15 +601,20 @@ class Autopilot:
             self._replan = False
             self._sp = self._navigate(t, nav, max(gdt, dt))
         sp = self._sp
-        if sp is _MANUAL:
-            return None
-        if sp is None:
-            return self._glide()
+        if sp is _MANUAL or sp is None:
+            if self._loops_on:  # the loops engage afresh (at the outputs then) when next used
+                self._loops_on = False
+                reset = getattr(self.controller, "reset", None)
+                if reset is not None:
+                    reset()
+            return None if sp is _MANUAL else self._glide()
+        self._loops_on = True
         cmd = self.controller.update(dt, nav, sp)
         self._last_cmd = cmd
         return cmd
 
     _replan = True
+    _loops_on = False
     _next_guidance = 0.0
     _t_guidance = None
     _sp = None
@@ -609,16 +628,23 @@ class Autopilot:
                 self._home_fallback = (nav.lat_deg, nav.lon_deg, nav.alt_msl_m)
         mode = self.mode
         if not nav.converged or self.frame is None:
+            hold = mode is not MANUAL and not self._landed and _attitude_usable(nav)
             if self._had_estimate:
                 self._had_estimate = False
-                self._event("Navigation estimate lost: gliding, brakes and motor off"
+                self._event("Navigation estimate lost: "
+                            + ("holding level at trim" if hold else "gliding, brakes and motor off")
                             + ("" if mode is MANUAL else f" ({mode.name} resumes when it is back)"),
                             M.MAV_SEVERITY_CRITICAL)
-            return _MANUAL if mode is MANUAL else None
+            if mode is MANUAL:
+                return _MANUAL
+            return self._hold(nav) if hold else None
+        self._hold_sp = None
         if not self._had_estimate:
             self._had_estimate = True
             if self._estimate_seen:
                 self._event("Navigation estimate back", M.MAV_SEVERITY_NOTICE)
+            elif self._held:
+                self._event(f"Navigation estimate converged: {mode.name}", M.MAV_SEVERITY_INFO)
             self._estimate_seen = True
         pos = self._pos(nav)
         if t >= self._next_check:
@@ -683,6 +709,24 @@ class Autopilot:
     _rtl_reported = True
     _had_estimate = False
     _estimate_seen = False
+    _hold_sp = None
+    _held = False
+
+    def _hold(self, nav) -> Setpoint:
+        """While the estimate converges (or after it is lost) with the attitude usable: hold the
+        estimated (barometric) altitude and the heading the hold began at, at the cruise speed,
+        through the same three loops (wings level: the heading loop holds a constant yaw). Without
+        a position the mode's target cannot be flown, but the vehicle does not glide down."""
+        if self._hold_sp is None:
+            u = float(nav.forward_speed_m_s)
+            u = u if self.values["SPD_MIN"] <= u <= self.values["SPD_MAX"] else self.guidance.speed_sp()
+            self._hold_sp = Setpoint(float(nav.alt_msl_m), u, float(nav.yaw))
+            if not self._held:
+                self._event("Holding level at trim until the navigation estimate converges",
+                            M.MAV_SEVERITY_INFO)
+            self._held = True
+        sp = self._hold_sp
+        return Setpoint(sp.alt_msl_m, sp.forward_speed_m_s, sp.heading_rad, self.armed)
 
     def _glide(self) -> ActuatorCommand:
         """No estimate or landed: brakes off, motor off."""

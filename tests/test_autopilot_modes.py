@@ -14,6 +14,7 @@ from types import SimpleNamespace
 import pytest
 
 from autopilot import MODES
+from autopilot.control import wrap_pi
 from autopilot.core import Autopilot
 from autopilot.mission import LocalFrame
 from autopilot.modes import AUTO, GUIDED, LAND, LOITER, MANUAL, RTL
@@ -341,17 +342,68 @@ def test_land_mode_glides_down_into_the_wind_and_reports_the_touchdown():
     assert not rig.ap.armed
 
 
-def test_losing_the_estimate_glides_and_says_so():
+def test_losing_the_estimate_holds_level_and_says_so():
     rig = Rig()
     rig.run(5.0)
     assert rig.cmd.throttle == 0.5
-    rig.ap.estimator.converged = False
+    alt, yaw = rig.plant.alt, rig.plant.yaw
+    rig.ap.estimator.converged = False  # the position is gone, the attitude is still good
     rig.run(1.0)
-    assert (rig.cmd.brake_left, rig.cmd.brake_right, rig.cmd.throttle) == (0.0, 0.0, 0.0)
-    assert any(t.startswith("Navigation estimate lost") for t in rig.proc.texts())
+    sp = rig.ap.controller.sp
+    assert rig.cmd.throttle == 0.5 and sp.throttle_enabled and not sp.course_mode
+    assert sp.alt_msl_m == pytest.approx(alt, abs=2.0) and sp.heading_rate_rad_s == 0.0
+    assert abs(wrap_pi(sp.heading_rad - yaw)) < math.radians(5.0)
+    assert any(t.startswith("Navigation estimate lost: holding level") for t in rig.proc.texts())
     rig.ap.estimator.converged = True
     rig.run(1.0)
     assert rig.cmd.throttle == 0.5 and "Navigation estimate back" in rig.proc.texts()
+
+
+def test_armed_start_holds_level_until_the_estimate_converges_then_loiters():
+    rig = Rig()
+    rig.ap.estimator.converged = False  # just started: attitude and altitude, no position yet
+    alt0 = rig.plant.alt
+    rig.run(3.0)
+    sp = rig.ap.controller.sp
+    assert rig.ap.armed and rig.cmd.throttle == 0.5 and sp.throttle_enabled
+    assert sp.alt_msl_m == pytest.approx(alt0) and rig.plant.alt == pytest.approx(alt0, abs=0.5)
+    assert rig.ap.target is None and rig.ap.frame is None
+    assert "Holding level at trim until the navigation estimate converges" in rig.proc.texts()
+    # AUTO is accepted meanwhile (as a GCS sends it at once); the mission starts at convergence
+    rig.upload([(M.MAV_CMD_NAV_WAYPOINT, 0, 0, 0, 0, 0, 0), (M.MAV_CMD_NAV_WAYPOINT, 500, 0, 150, 0, 0, 0)])
+    assert rig.ap.set_mode(AUTO)
+    rig.run(1.0)
+    assert rig.ap.runner is None and rig.ap.controller.sp.alt_msl_m == pytest.approx(alt0)
+    rig.ap.estimator.converged = True
+    rig.run(1.0)
+    assert rig.ap.runner is not None and rig.ap.target is not None
+    assert "Navigation estimate converged: AUTO" in rig.proc.texts()
+    assert not any(t.startswith("Navigation estimate lost") for t in rig.proc.texts())
+
+
+def test_disarmed_start_holds_level_with_the_motor_off():
+    rig = Rig()
+    rig.ap.armed = False
+    rig.ap.estimator.converged = False
+    rig.run(2.0)
+    assert rig.cmd.throttle == 0.0 and not rig.ap.controller.sp.throttle_enabled
+
+
+def test_losing_the_estimate_and_the_attitude_glides_and_says_so():
+    rig = Rig()
+    rig.run(5.0)
+    rig.ap.estimator.converged = False
+    nav0 = rig.ap.estimator.update
+
+    def no_attitude(t, imu, gps):
+        n = nav0(t, imu, gps)
+        n.att_sigma_rad = math.inf
+        return n
+
+    rig.ap.estimator.update = no_attitude
+    rig.run(1.0)
+    assert (rig.cmd.brake_left, rig.cmd.brake_right, rig.cmd.throttle) == (0.0, 0.0, 0.0)
+    assert any(t.startswith("Navigation estimate lost: gliding") for t in rig.proc.texts())
 
 
 def test_loiter_unlim_command_circles_the_given_point():
