@@ -46,6 +46,9 @@ from ppg_sitl.sitl.mavlink.inputs import ActuatorCommand
 _RHO0 = 1.225
 
 
+HDG_SLEW_RAD = 0.1  #: rad: the heading reference is slewing when this far from the set point
+
+
 def _isa_density(alt_m: float) -> float:
     """ISA troposphere density, kg/m^3 (the controller's own copy: no model import at run time)."""
     h = min(max(alt_m, -1000.0), 11000.0)
@@ -217,8 +220,11 @@ class Controller:
         if not ((de_eff < de - 1e-9 and push_u > 0.0) or (de_eff > de + 1e-9 and push_u < 0.0)):
             self.i_spd += push_u * dt
         push_p = g.hdg_ki * e_pc
-        if self.freeze_hdg_integrator_in_turns and abs(r_ff - r_sp) > 1e-3:
-            push_p = 0.0  # the reference is slewing: the feed-forward flies the turn
+        if self.freeze_hdg_integrator_in_turns and abs(err) > HDG_SLEW_RAD:
+            # the reference is slewing to a set point far from it (a heading step): the feed-forward
+            # flies the turn.  Following a set point that itself turns (a loiter: the reference
+            # stays within a few degrees of it) the integrator trims what the feed-forward misses
+            push_p = 0.0
         if not ((dr_eff < dr - 1e-9 and push_p > 0.0) or (dr_eff > dr + 1e-9 and push_p < 0.0)):
             self.i_hdg += push_p * dt
         self.delta_e, self.delta_r = de_eff, dr_eff

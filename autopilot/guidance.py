@@ -42,6 +42,8 @@ MIN_FLYING_AIRSPEED = 3.0  #: below this (on the ground, a bad estimate) use CRU
 XT_INTERCEPT_RAD = math.radians(45.0)  #: steepest approach to a track from far off it
 LOITER_LAG_S = 1.1  #: s: the heading loop's lag behind a steadily turning reference
 LOITER_KI = 0.05  #: 1/s: the radial-error integral builds up in ~20 s
+AIRSPEED_TAU_S = 5.0  #: s: low-pass of the airspeed in the loiter's feed-forward
+LOITER_CAPTURE_S = 2.5  #: s: the turn onto a circle begins this long before the tangent point
 
 
 @dataclass
@@ -68,6 +70,17 @@ class GuidanceStatus:
     xtrack_m: float = 0.0
     alt_error_m: float = 0.0
     crab_rad: float = 0.0
+
+
+def ground_speed_along(course: float, airspeed: float, wind_n: float, wind_e: float) -> float:
+    """Ground speed along ``course`` from the wind triangle (0 when the course cannot be made good)."""
+    c, s = math.cos(course), math.sin(course)
+    w_cross = -wind_n * s + wind_e * c
+    w_along = wind_n * c + wind_e * s
+    va = max(airspeed, 0.1)
+    if abs(w_cross) >= va:
+        return 0.0
+    return max(0.0, math.sqrt(va * va - w_cross * w_cross) + w_along)
 
 
 def course_to_heading(course: float, airspeed: float, wind_n: float, wind_e: float,
@@ -104,6 +117,7 @@ class Guidance:
         self._motor_cut = False
         self._loiter_i = 0.0  #: integral of the loiter radial error (removes a steady offset)
         self._loiter_key = None
+        self._loiter_on = False  #: on the circle (else flying the tangent line onto it)
 
     _t_prev = None
 
@@ -115,6 +129,17 @@ class Guidance:
     # ------------------------------------------------------------------ helpers
     def _l1(self, vg: float) -> float:
         return max(15.0, self.p.l1_period_s * self.p.l1_damping * max(vg, 3.0) / math.pi)
+
+    def _smooth_airspeed(self, va: float) -> float:
+        """The airspeed low-passed over AIRSPEED_TAU_S (the payload's swing moves the pitot's)."""
+        if self._va_f is None:
+            self._va_f = va
+        else:
+            k = self.dt_s / (AIRSPEED_TAU_S + self.dt_s)
+            self._va_f += k * (va - self._va_f)
+        return self._va_f
+
+    _va_f = None
 
     def speed_sp(self) -> float:
         return self.speed_m_s if self.speed_m_s is not None else self.p.cruise_speed_m_s
@@ -159,8 +184,19 @@ class Guidance:
         2 V_g^2 sin(eta) / L1 to first order, with the loop gain in place of the factor 2."""
         return math.atan2(aim[1] - pos[1], aim[0] - pos[0])
 
-    def loiter(self, pos, vel, vg, c, r, direction) -> tuple[float, float, float]:
-        """L1 on a circle: (course wanted, radial error m (outside +), course-rate ff)."""
+    def loiter(self, pos, vel, vg, c, r, direction, va=None, wind=(0.0, 0.0)) -> tuple[float, float, float]:
+        """A circle: (course wanted, radial error m (outside +), course-rate feed-forward).
+
+        Capture from outside: the tangent line to the circle (a straight leg that meets the circle
+        in the loiter's direction), the turn begun LOITER_CAPTURE_S of flight before the tangent
+        point.  On the circle: a vector field, the tangent plus atan((e + i) / L1) inwards (e the
+        radial error, i its slow integral), and the turn rate V_g / R fed forward, the course led
+        by that rate times LOITER_LAG_S (the heading loop's lag behind a turning reference).
+
+        ``va`` (a smoothed airspeed) and ``wind``: the feed-forward's ground speed is that of the
+        wind triangle along the circle's tangent here, not the measured one (the payload's swing
+        under the canopy moves its velocity by ~1 m/s at ~4 s: fed forward as a turn rate, it
+        drove the swing); without ``va``: ``vg``."""
         dn, de = pos[0] - c[0], pos[1] - c[1]
         d = math.hypot(dn, de)
         l1 = self._l1(vg)
@@ -170,20 +206,31 @@ class Guidance:
             return math.atan2(vel[1], vel[0]), err, ff
         g = math.atan2(de, dn)  # bearing centre -> vehicle
         tangent = g + direction * math.pi / 2
-        # vector field on the circle: tangent plus an inward/outward correction that grows with the
-        # radial error on the L1 scale (90 degrees inward when far outside); atan(e / L1) rather
-        # than a steeper field: the heading loop turns its reference at a limited rate and
-        # acceleration, and a steeper field makes the circle a limit cycle
+        if va is not None:
+            gs = ground_speed_along(tangent, va, wind[0], wind[1])
+            vg = gs if gs > 1.0 else vg
+            ff = direction * vg / max(r, 1.0)
         key = (c[0], c[1], r, direction)
         if key != self._loiter_key:
-            self._loiter_key, self._loiter_i = key, 0.0
+            self._loiter_key, self._loiter_i, self._loiter_on = key, 0.0, False
+        # on the circle once the tangent point is LOITER_CAPTURE_S ahead (or inside the circle);
+        # off it again only when blown or steered well away (more than L1 outside)
+        lead = math.sqrt(max(d * d - r * r, 0.0))  # distance to the tangent point along the line
+        if not self._loiter_on and lead <= max(vg, 1.0) * LOITER_CAPTURE_S:
+            self._loiter_on = True
+        elif self._loiter_on and err > l1:
+            self._loiter_on, self._loiter_i = False, 0.0
+        if not self._loiter_on:
+            # the tangent line: acos(r / d) inwards of the circle's tangent direction at the
+            # vehicle's bearing (90 degrees far off, 0 on the circle); no turn to feed forward
+            beta = math.acos(min(1.0, r / d))
+            return wrap_pi(tangent + direction * beta), err, 0.0
+        # vector field on the circle: atan(e / L1) rather than a steeper field (the heading loop
+        # turns its reference at a limited rate and acceleration: a steeper field makes the circle
+        # a limit cycle)
         if abs(err) < 0.5 * l1:
             self._loiter_i = max(-0.3 * r, min(0.3 * r, self._loiter_i + err * LOITER_KI * self.dt_s))
         corr = math.atan2(err + self._loiter_i, l1)
-        # the heading loop follows a turning reference about LOITER_LAG_S late: lead the course by
-        # that much of the feed-forward turn rate (else the integral has to hold ~9 m outside)
-        if d > r + 2 * l1:
-            ff = 0.0  # far off the circle (a GUIDED point km away): no turn to lead
         course = wrap_pi(tangent + direction * corr + ff * LOITER_LAG_S)
         return course, err, ff
 
@@ -208,7 +255,7 @@ class Guidance:
             return self._land(nav, target, pos_ne, vel, vg, va, wn, we)
         if target.kind == "loiter":
             course, err, ff = self.loiter(pos_ne, vel, vg, (target.n, target.e), target.radius_m,
-                                          target.direction)
+                                          target.direction, self._smooth_airspeed(va), (wn, we))
             st.xtrack_m = err
             st.wp_dist_m = math.hypot(pos_ne[0] - target.n, pos_ne[1] - target.e)
         else:
@@ -275,7 +322,8 @@ class Guidance:
         phase = self.land_phase
         if phase == "descend":
             self._final_dir = fdir
-            course, err, ff = self.loiter(pos, vel, vg, (tg.n, tg.e), tg.radius_m, tg.direction)
+            course, err, ff = self.loiter(pos, vel, vg, (tg.n, tg.e), tg.radius_m, tg.direction,
+                                          self._smooth_airspeed(va), (wn, we))
             st.xtrack_m = err
             if h < p.land_app_alt_m + 5.0:
                 self.land_phase = "downwind"
