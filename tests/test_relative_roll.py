@@ -131,14 +131,15 @@ def test_hidden_relative_roll_raises_the_high_frequency_roll_rate(model):
     assert hf(b) > 1.5 * hf(a)
 
 
-def test_fitted_overlay_flies_in_simulate_and_the_sitl_refuses_it(model, tmp_path):
-    """The overlay of a fitted relative_roll flies the 9-DOF model in `simulate`; the SITL
-    simulation (8-DOF stepper) refuses it with a message that says so."""
+def test_fitted_overlay_flies_in_simulate_and_in_the_sitl_simulation(model, tmp_path):
+    """The overlay of a fitted relative_roll flies the 9-DOF model in `simulate` and in the SITL
+    simulation (its stepper steps the 18-entry state; tests/test_sitl_overlay.py flies it in
+    `ppg-sitl run`)."""
     import dataclasses
 
     from ppg_sitl.analysis import openloop
     from ppg_sitl.ident.overlay import overlay_mapping
-    from ppg_sitl.sim.simulation import Simulation, UnsupportedVehicle
+    from ppg_sitl.sim.simulation import Simulation
 
     ext = overlay_mapping(model.vehicle, "relative_roll", {"k_roll": 1500.0, "c_roll": 20.0})
     assert ext == {"extensions": {"k_roll": 1500.0, "c_roll": 20.0}}
@@ -148,5 +149,10 @@ def test_fitted_overlay_flies_in_simulate_and_the_sitl_refuses_it(model, tmp_pat
         model.vehicle.extensions, **ext["extensions"]))
     names, rows = openloop.simulate(Model(veh), 3.0, "differential-impulse")
     assert names[-2:] == ["p_pc", "phi_pc"] and np.all(np.isfinite(rows))
-    with pytest.raises(UnsupportedVehicle, match="9-DOF"):
-        Simulation(veh)
+    sim = Simulation(veh)
+    sim.actuators.command(0.0, 0.4, 0.0)
+    for _ in range(400):
+        sim.step()
+    assert sim.status == "flying" and sim.state.shape == (18,) and np.all(np.isfinite(sim.state))
+    tr = sim.truth()
+    assert np.all(np.isfinite(tr.omega_p)) and abs(tr.euler_p[0]) > 0.0

@@ -193,8 +193,10 @@ class SimulationSettings:
 class Extensions:
     """Effects beyond the paper's model, fitted by ``ppg-sitl diagnose`` (all zero: the paper's model).
 
-    Flown by ``ppg-sitl simulate``: the wind, the input lags and the thrust line change the
-    dynamics; the IMU errors change the payload IMU columns of its output.
+    Flown by ``ppg-sitl simulate`` and ``ppg-sitl run``: the wind, the input lags, the thrust
+    line and the relative-roll joint change the dynamics; the IMU errors change the payload IMU
+    (``simulate``'s IMU columns, ``run``'s sensor model, which the autopilot and HIGHRES_IMU
+    see).  The turbulence is flown by ``run`` only (``simulate`` is deterministic).
     """
 
     wind_n_m_s: float = param(0.0, unit="m/s", doc="steady wind, velocity of the air, north")
@@ -212,6 +214,10 @@ class Extensions:
                           doc="canopy-payload relative-roll spring (0: rigid roll, the 8-DOF model; "
                               "> 0: the 9-DOF model of ppg_sitl.model.dynamics9)")
     c_roll: float = param(0.0, min=0, unit="N m s/rad", doc="relative-roll damper (with k_roll)")
+    turbulence_sigma_m_s: float = param(0.0, min=0, unit="m/s",
+                                        doc="turbulence intensity, per axis (ppg-sitl run's Dryden field)")
+    turbulence_length_m: float = param(0.0, min=0, unit="m",
+                                       doc="turbulence scale length (0: the MIL-F-8785C lengths by height)")
 
     def active(self) -> bool:
         flat = []

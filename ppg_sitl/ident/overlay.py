@@ -1,7 +1,8 @@
 """The fitted extension as a vehicle overlay: ``base:`` plus the changed keys.
 
-``ppg-sitl simulate --vehicle OVERLAY.yaml`` (and ``run``) load it onto its base
-(:func:`ppg_sitl.config.vehicle.load_vehicle`).  Effects the vehicle sections
+``ppg-sitl simulate --vehicle OVERLAY.yaml`` and ``ppg-sitl run --vehicle OVERLAY.yaml`` load
+it onto its base (:func:`ppg_sitl.config.vehicle.load_vehicle`) and fly every effect (``run``:
+:class:`ppg_sitl.sim.simulation.Simulation`; ``simulate`` leaves out the turbulence).  Effects the vehicle sections
 already describe change those keys (payload mass and inertia, line spring and
 damper, apparent-mass factors); the others go to its ``extensions`` section.
 """
@@ -21,6 +22,9 @@ def overlay_mapping(vehicle, effect: str, values: dict[str, float]) -> dict:
     if effect == "wind":
         return {"extensions": {"wind_n_m_s": v["wind_n_m_s"], "wind_e_m_s": v["wind_e_m_s"],
                                "wind_d_m_s": v["wind_d_m_s"]}}
+    if effect == "turbulence":
+        return {"extensions": {"turbulence_sigma_m_s": max(v["sigma_m_s"], 0.0),
+                               "turbulence_length_m": max(v["length_m"], 0.0)}}
     if effect == "actuator_lag":
         return {"extensions": {"brake_tau_s": max(v["brake_tau_s"], 0.0),
                                "motor_tau_s": max(v["motor_tau_s"], 0.0)}}

@@ -175,6 +175,9 @@ class WindField:
         self.from_deg = float(from_deg)
         self.vertical_m_s = float(vertical_m_s)
         self.turbulence_sigma_m_s = float(turbulence_sigma_m_s)
+        #: one scale length for all three axes with an isotropic intensity sigma (a fitted
+        #: ``turbulence`` overlay); 0: the MIL-F-8785C lengths and intensities by height
+        self.turbulence_length_m = 0.0
         self.seed = seed
         self._rng = np.random.default_rng(seed)
         self._noise = np.empty((0, 5))
@@ -314,7 +317,8 @@ class WindField:
         x[1] = p21 * x1 + p22 * x2 + l21 * n1 + l22 * n2
 
     def _advance(self, dt: float, alt_agl_m: float, airspeed_m_s: float) -> None:
-        lu, lv, lw = dryden_scale_lengths(alt_agl_m)
+        L = self.turbulence_length_m
+        lu, lv, lw = (L, L, L) if L > 0.0 else dryden_scale_lengths(alt_agl_m)
         v = max(airspeed_m_s, abs(self.speed_m_s), 1.0)
         n = self._draw()
         a = math.exp(-v * dt / lu)
@@ -326,7 +330,7 @@ class WindField:
         s = self.turbulence_sigma_m_s
         if s == 0.0:
             return np.zeros(3)
-        su, sv, sw = dryden_intensities(alt_agl_m, s)
+        su, sv, sw = (s, s, s) if self.turbulence_length_m > 0.0 else dryden_intensities(alt_agl_m, s)
         u = su * self._xu
         v = sv * (self._xv[0] + _SQRT3 * self._xv[1])
         w = sw * (self._xw[0] + _SQRT3 * self._xw[1])

@@ -8,6 +8,14 @@ the RK4 step, the model-domain check and the ground check.
 one flat array (layout ``T_*`` below) that the simulation slices into the
 record's arrays.
 
+Extensions (a vehicle overlay's ``extensions``, see :class:`~ppg_sitl.config.vehicle.Extensions`):
+the brake lag (``K_TAU``, ``K_LAG``: a first-order lag after the servo slew,
+:func:`ppg_sitl.model.loop.lag` as in ``ppg-sitl simulate`` and the identification replay), the
+thrust line (``K_THR_*``: the loads of :func:`ppg_sitl.model.loop.thrust_line_into`) and
+the relative-roll joint: an 18-entry state steps the 9-DOF model of
+:mod:`ppg_sitl.model.dynamics9` (its packed ``P`` from ``pack9``), with the truth from the
+payload it moves.  All zero: the paper's 8-DOF step, unchanged.
+
 Both run as plain Python under ``NUMBA_DISABLE_JIT=1``.
 """
 
@@ -18,10 +26,12 @@ import math
 import numpy as np
 from numba import njit
 
-from ppg_sitl.model.dynamics import IN, IPHI, IPSI, IPSPC, ITHE, ITHPC, N_STATE
-from ppg_sitl.model.frames import C_bn_t, euler_from_C_bn_t, m_v, quat_from_C_bn_t, v3
+from ppg_sitl.model import dynamics9 as d9
+from ppg_sitl.model.dynamics import IN, IPHI, IPSI, IPSPC, ITHE, ITHPC
+from ppg_sitl.model.frames import C_bn_t, euler_from_C_bn_t, m_v, mt_v, quat_from_C_bn_t, v3
 from ppg_sitl.model.integrate import rk4_step_into, rk4_work
 from ppg_sitl.model.isa import isa
+from ppg_sitl.model.loop import lag, thrust_line_into
 from ppg_sitl.model.packing import G0
 from ppg_sitl.model.payload import (
     domain_code,
@@ -42,7 +52,12 @@ K_AMAX = 5
 K_AIRSPEED = 6  #: canopy airspeed after the last step (the actuators' next airspeed), m/s
 K_VALUE = 7  #: the domain check's value when it failed
 K_VP = 8  #: payload velocity NED at touchdown (3)
-N_K = 11
+K_LAG = 11  #: per-step gains of the first-order lags of thrust, left, right brake (3; 1: no lag)
+K_APPLIED = 14  #: the lagged inputs the model sees (3): thrust, left, right
+K_THR_OFF = 17  #: thrust line below the payload CG, m
+K_THR_ANG = 18  #: thrust line tilted up from X_p, rad
+K_TAU = 19  #: time constants of those lags (3), s (0: none)
+N_K = 22
 
 #: :func:`physics_step` return codes besides the domain codes 1..6 of :func:`~ppg_sitl.model.payload.domain_code`
 STEP_FLYING = 0
@@ -67,21 +82,38 @@ def physics_step(X, u, env, P, extra, act_s, act_p, k):
     ua = np.empty(3)
     if not actuators_step(act_s, act_p, dt, k[K_AIRSPEED], rho, ua):
         return STEP_BAD_POWER
-    u[0] = ua[0]
-    u[1] = ua[1]
-    u[2] = ua[2]
+    for j in range(3):
+        if k[K_TAU + j] > 0.0:  # first-order lag (exactly discretised) between actuator and canopy
+            a = lag(k[K_APPLIED + j], ua[j], k[K_TAU + j], k[K_LAG + j])
+            k[K_APPLIED + j] = a
+            u[j] = a
+        else:
+            u[j] = ua[j]
     env[0] = rho
-    Xn = np.empty(N_STATE)
-    rk4_step_into(X, u, env, P, extra, dt, Xn, rk4_work())
+    ex = extra_at(X, u, extra, k)
+    n = X.shape[0]
+    Xn = np.empty(n)
+    if n == d9.N_STATE9:
+        d9.rk4_step9_into(X, u, env, P, ex, dt, Xn, d9.work9())
+    else:
+        rk4_step_into(X, u, env, P, ex, dt, Xn, rk4_work())
     code, value = domain_code(Xn, env[1:4].copy(), k[K_AMIN], k[K_AMAX])  # C layout: the same code as from Python
     if code != 0:
         k[K_VALUE] = value
         return code
     k[K_AIRSPEED] = value
-    for i in range(N_STATE):  # (a loop: slice assignment compiles a costly shape-error path)
+    for i in range(n):  # (a loop: slice assignment compiles a costly shape-error path)
         X[i] = Xn[i]
     l_c = k[K_LC]
     l_p = k[K_LP]
+    if n == d9.N_STATE9:
+        r9, v9, _, _, _ = d9.payload_kinematics9_t(X, P)
+        if X[IN + 2] + r9[2] >= 0.0:
+            k[K_VP] = v9[0]
+            k[K_VP + 1] = v9[1]
+            k[K_VP + 2] = v9[2]
+            return STEP_LANDED
+        return STEP_FLYING
     if payload_down(X, l_c, l_p) >= 0.0:
         v_p = payload_kinematics(X, l_c, l_p)[1]  # once per flight: the reference form
         k[K_VP] = v_p[0]
@@ -89,6 +121,17 @@ def physics_step(X, u, env, P, extra, act_s, act_p, k):
         k[K_VP + 2] = v_p[2]
         return STEP_LANDED
     return STEP_FLYING
+
+
+@njit(cache=True)
+def extra_at(X, u, extra, k):
+    """The extra loads at X with thrust u[0]: ``extra`` itself, or with a thrust line (K_THR_*) a
+    new array holding it plus the line's loads."""
+    if k[K_THR_OFF] == 0.0 and k[K_THR_ANG] == 0.0:
+        return extra
+    ex = np.empty(12)
+    thrust_line_into(X, u[0], k[K_THR_OFF], k[K_THR_ANG], extra, ex)
+    return ex
 
 
 # --- the truth vector -------------------------------------------------------------
@@ -114,11 +157,22 @@ def truth_vector(X, u, env, P, extra, k, flying):
     out = np.empty(N_TRUTH)
     l_c = k[K_LC]
     l_p = k[K_LP]
-    r_ned, v_p, C_pn, w_p, C_cn = payload_kinematics_t(X, l_c, l_p)
+    nine = X.shape[0] == d9.N_STATE9
+    if nine:
+        r_ned, v_p, C_pn, w_p, C_cn = d9.payload_kinematics9_t(X, P)
+    else:
+        r_ned, v_p, C_pn, w_p, C_cn = payload_kinematics_t(X, l_c, l_p)
     pos = (X[IN] + r_ned[0], X[IN + 1] + r_ned[1], X[IN + 2] + r_ned[2])
     wind = v3(env, 1)
     if flying:
-        acc = payload_acceleration_t(X, u, env, P, extra, l_c, l_p)
+        ex = extra_at(X, u, extra, k)
+        if nine:  # the 9-DOF sensor outputs' specific force, back to the NED acceleration
+            o = np.empty(16)
+            d9.payload_outputs9(X, u, env, P, ex, o)
+            a = mt_v(C_pn, (o[3], o[4], o[5]))
+            acc = (a[0], a[1], a[2] + G0)
+        else:
+            acc = payload_acceleration_t(X, u, env, P, ex, l_c, l_p)
         W_c = m_v(C_cn, wind)
         v_air_c = (X[0] - W_c[0], X[1] - W_c[1], X[2] - W_c[2])
     else:

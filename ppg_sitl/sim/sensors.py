@@ -12,7 +12,8 @@ the generator in blocks: the stream is the one the generator gives draw by
 draw.)
 
 Frames: the IMU and magnetometer sit at the payload CG aligned with the
-payload frame; ``q_p`` = [w, x, y, z] rotates payload-frame vectors into NED.
+payload frame (a vehicle overlay's ``imu_misalignment_deg`` turns the IMU's accelerometer and
+gyro axes: :attr:`SensorSuite.imu_rotation`); ``q_p`` = [w, x, y, z] rotates payload-frame vectors into NED.
 Noise figures are 1-sigma per sample (per axis for vectors).
 """
 
@@ -191,6 +192,8 @@ class SensorSuite:
         self.gps_vel_noise_m_s = s.gps_vel_noise_m_s
         self.gps_pos_tau_s = 60.0
         self.gps_enabled = True
+        #: payload -> IMU axes of a misaligned IMU (3 x 3; None: aligned, the default)
+        self.imu_rotation = None
         self.accel_bias = self.rng.normal(0.0, s.accel_bias_m_s2, 3)
         self.gyro_bias = self.rng.normal(0.0, s.gyro_bias_rad_s, 3)
         # GPS state: unit-variance Gauss-Markov errors (N, E, D), scaled on output
@@ -286,12 +289,17 @@ class SensorSuite:
         b0, b1, b2 = self._mag_ned
         alt, rho = float(truth.alt_msl_m), float(truth.rho_kg_m3)
         kernel = _imu_kernel or _compile_imu_kernel()
+        sf, om = truth.specific_force_p, truth.omega_p
+        rot = self.imu_rotation
+        if rot is not None:  # a misaligned IMU reads the payload-axis vectors in its own axes
+            sf = rot @ np.asarray(sf, float)
+            om = rot @ np.asarray(om, float)
         try:
             p_hpa, q_hpa, p_alt, temp_c = kernel(
-                truth.specific_force_p, truth.omega_p, truth.q_p, self.accel_bias, self.gyro_bias, truth.v_air_p,
+                sf, om, truth.q_p, self.accel_bias, self.gyro_bias, truth.v_air_p,
                 z, i, out, k, sa, sg, sm, sb, sd, st, b0, b1, b2, alt, rho)
         except TypeError:  # not float64 arrays (lists, ints, float32...): as float64 arrays, as np.asarray did
-            vecs = [np.ascontiguousarray(v, dtype=float) for v in (truth.specific_force_p, truth.omega_p, truth.q_p,
+            vecs = [np.ascontiguousarray(v, dtype=float) for v in (sf, om, truth.q_p,
                                                                     self.accel_bias, self.gyro_bias, truth.v_air_p)]
             p_hpa, q_hpa, p_alt, temp_c = kernel(*vecs, z, i, out, k, sa, sg, sm, sb, sd, st, b0, b1, b2, alt, rho)
         obj = _new(ImuSample)

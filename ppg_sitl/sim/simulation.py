@@ -34,20 +34,26 @@ from ppg_sitl.analysis.trim import trim_glide
 from ppg_sitl.config.defaults import DEFAULT_HOME
 from ppg_sitl.config.vehicle import Vehicle
 from ppg_sitl.model.dynamics import IN, IPHI, IPSI, ITHE
+from ppg_sitl.model.dynamics9 import pack9, state9
 from ppg_sitl.model.frames import C_bn
 from ppg_sitl.model.model import Model
 from ppg_sitl.model.packing import L_C, L_P
 from ppg_sitl.model.payload import payload_kinematics
-from ppg_sitl.sim.actuators import Actuators, actuators_step
+from ppg_sitl.sim.actuators import P_MOTOR, PM_TAU, Actuators, actuators_step
 from ppg_sitl.sim.atmosphere import WindField
 from ppg_sitl.sim.kernel import (
     K_AIRSPEED,
     K_AMAX,
     K_AMIN,
+    K_APPLIED,
     K_DT,
     K_HOME_ALT,
+    K_LAG,
     K_LC,
     K_LP,
+    K_TAU,
+    K_THR_ANG,
+    K_THR_OFF,
     K_VALUE,
     K_VP,
     N_K,
@@ -74,7 +80,30 @@ from ppg_sitl.sim.truth import Truth
 
 
 class UnsupportedVehicle(ValueError):
-    """A valid vehicle the simulation cannot fly (e.g. the 9-DOF relative-roll model)."""
+    """A valid vehicle the simulation cannot fly (none at present: kept for callers that catch it)."""
+
+
+def apply_overlay_wind(wf: WindField, ext) -> None:
+    """A vehicle's ``extensions`` steady wind (NED air velocity) and turbulence onto a wind field."""
+    if ext.wind_n_m_s or ext.wind_e_m_s or ext.wind_d_m_s:
+        wf.speed_m_s = math.hypot(ext.wind_n_m_s, ext.wind_e_m_s)
+        wf.from_deg = math.degrees(math.atan2(-ext.wind_e_m_s, -ext.wind_n_m_s)) % 360.0
+        wf.vertical_m_s = -ext.wind_d_m_s
+    if ext.turbulence_sigma_m_s > 0.0:
+        wf.turbulence_sigma_m_s = ext.turbulence_sigma_m_s
+        wf.turbulence_length_m = ext.turbulence_length_m
+
+
+def mount_imu(sensors: SensorSuite, ext) -> None:
+    """A vehicle's ``extensions`` IMU errors onto its sensor suite: the fixed biases add to the
+    turn-on draw, the misalignment rotates the payload-axis specific force and rate into the
+    IMU's axes (before the biases: the error model of ``ppg-sitl simulate`` and the diagnosis)."""
+    if any(ext.acc_bias_m_s2):
+        sensors.accel_bias = sensors.accel_bias + np.asarray(ext.acc_bias_m_s2, float)
+    if any(ext.gyro_bias_rad_s):
+        sensors.gyro_bias = sensors.gyro_bias + np.asarray(ext.gyro_bias_rad_s, float)
+    if any(ext.imu_misalignment_deg):
+        sensors.imu_rotation = C_bn(*np.radians(ext.imu_misalignment_deg))
 
 
 class Simulation:
@@ -99,24 +128,23 @@ class Simulation:
 
     def __init__(self, vehicle: Vehicle, home=DEFAULT_HOME, start_agl_m: float = 150.0, seed: int = 0,
                  wind: WindField | None = None):
-        if vehicle.extensions.k_roll > 0:
-            raise UnsupportedVehicle(
-                f"{vehicle.name}: extensions.k_roll = {vehicle.extensions.k_roll:g} asks for the 9-DOF "
-                "relative-roll model, which the SITL stepper does not have yet (it is 8-DOF); "
-                "fly it open loop with `ppg-sitl simulate --vehicle`, or set k_roll to 0")
         self.vehicle = vehicle
         self.model = Model(vehicle)
         self.dt = 1.0 / vehicle.simulation.physics_rate_hz
         self.home = tuple(float(v) for v in home)
         self.seed = int(seed)
+        ext = vehicle.extensions
+        self.nine = ext.k_roll > 0.0  #: the 9-DOF relative-roll model (extensions.k_roll > 0)
+        #: the packed parameters the step uses (the 9-DOF ones with the roll joint appended)
+        self.P = pack9(self.model.P, ext.k_roll, ext.c_roll) if self.nine else self.model.P
         self.wind = wind if wind is not None else WindField(seed=self.seed, smoothing_length_m=vehicle.geometry.chord_m)
-        ext = vehicle.extensions  # a fitted overlay's steady wind (ppg-sitl diagnose) is the default wind
-        if wind is None and (ext.wind_n_m_s or ext.wind_e_m_s or ext.wind_d_m_s):
-            self.wind.speed_m_s = math.hypot(ext.wind_n_m_s, ext.wind_e_m_s)
-            self.wind.from_deg = math.degrees(math.atan2(-ext.wind_e_m_s, -ext.wind_n_m_s)) % 360.0
-            self.wind.vertical_m_s = -ext.wind_d_m_s
+        if wind is None:  # a fitted overlay's steady wind and turbulence (ppg-sitl diagnose) are the default
+            apply_overlay_wind(self.wind, ext)
         self.actuators = Actuators(vehicle)
+        if ext.motor_tau_s > 0.0:  # the thrust lag as the identification replay has it for a throttle
+            self.actuators.pvec[P_MOTOR + PM_TAU] += ext.motor_tau_s
         self.sensors = SensorSuite(vehicle.sensors, self.home[0], self.home[1], self.home[2], seed=self.seed)
+        mount_imu(self.sensors, ext)
         self._l_c = self.model.P[L_C]
         self._l_p = self.model.P[L_P]
         self._a_lim = (math.radians(vehicle.aerodynamics.alpha_min_deg),
@@ -127,6 +155,12 @@ class Simulation:
         k[K_LC] = self._l_c
         k[K_LP] = self._l_p
         k[K_AMIN], k[K_AMAX] = self._a_lim
+        k[K_LAG:K_LAG + 3] = 1.0
+        if ext.brake_tau_s > 0.0:  # (the motor's lag is its spool time constant's, below)
+            k[K_TAU + 1:K_TAU + 3] = ext.brake_tau_s
+            k[K_LAG + 1:K_LAG + 3] = 1.0 - math.exp(-self.dt / ext.brake_tau_s)
+        k[K_THR_OFF] = ext.thrust_offset_m
+        k[K_THR_ANG] = math.radians(ext.thrust_angle_deg)
         self._k = k
         self._u_ground = np.zeros(3)
         self.t = 0.0
@@ -138,7 +172,7 @@ class Simulation:
         """Call the compiled kernels once on scratch copies: loading them from numba's cache (or
         compiling them) then happens here, not in the first step of a real-time loop."""
         act = self.actuators
-        P, extra = self.model.P, self.model.extra
+        P, extra = self.P, self.model.extra
         env = self.env.copy()
         physics_step(self.X.copy(), self.u.copy(), env, P, extra, act.state.copy(), act.pvec, self._k.copy())
         actuators_step(act.state.copy(), act.pvec, self.dt, 0.0, env.item(0), self._u_ground.copy())
@@ -153,9 +187,10 @@ class Simulation:
         dpos, _, _, _, _, _ = payload_kinematics(X, self._l_c, self._l_p)
         X[IN:IN + 3] = -dpos
         X[IN + 2] -= start_agl_m
-        self.X = X
+        self.X = state9(X) if self.nine else X
         self.trim = trim
         self.u = trim.u.copy()
+        self._k[K_APPLIED:K_APPLIED + 3] = self.u  # the lags start settled at the trim inputs
         self.env = self.model.env(self.home[2] + start_agl_m)
         self._airspeed = trim.airspeed_m_s
         self._wind_key = None
@@ -196,8 +231,7 @@ class Simulation:
         if not (wf.is_steady and (wf.speed_m_s, wf.from_deg, wf.vertical_m_s) == self._wind_key):
             self._sample_wind()
         act = self.actuators
-        code = physics_step(self.X, self.u, self.env, self.model.P, self.model.extra, act.state, act.pvec,
-                            self._k)
+        code = physics_step(self.X, self.u, self.env, self.P, self.model.extra, act.state, act.pvec, self._k)
         if code == STEP_BAD_POWER:
             act.raise_bad_demand()
         self.t += self.dt
@@ -232,7 +266,7 @@ class Simulation:
 
         After touchdown or a failure: resting on the ground, upright at the last heading."""
         status = self.status
-        b = truth_vector(self.X, self.u, self.env, self.model.P, self.model.extra, self._k, status == "flying")
+        b = truth_vector(self.X, self.u, self.env, self.P, self.model.extra, self._k, status == "flying")
         pos, vel, acc, q, eul_p, w_p, sf, v_air_p, wind, eul_c, w_c, v_c, sc = _TRUTH_SLICES(b)
         V, alpha, beta, th_pc, ps_pc, alt, rho, dl, dr, thrust = sc.tolist()
         return Truth.from_fields({
@@ -244,7 +278,7 @@ class Simulation:
 
     @property
     def state(self) -> np.ndarray:
-        """A copy of the 16-entry model state (for logs and tests)."""
+        """A copy of the model state (16 entries; 18 with the relative-roll joint) for logs and tests."""
         return self.X.copy()
 
 
