@@ -60,6 +60,14 @@ COMMANDS = sorted(k for k, v in M.enums["MAV_CMD"].items() if not v.name.endswit
 #: not fuzzed with a key: a SETUP_SIGNING addressed to the vehicle turns signing on, after which
 #: it rightly ignores every unsigned packet (the checks after the fuzz); it goes to other systems
 SIGNING_OTHERS_ONLY = {M.MAVLINK_MSG_ID_SETUP_SIGNING}
+#: flow control: an unknown command (answered UNSUPPORTED) from a component of its own, so that
+#: its ACK (addressed to that component) tells the fuzz's ACKs apart; sent after every CHUNK frames
+MARKER_CMD, MARKER_COMP, CHUNK = 65000, 191, 256
+
+
+def is_marker_ack(m) -> bool:
+    return (m.get_type() == "COMMAND_ACK" and m.command == MARKER_CMD
+            and m.target_component == MARKER_COMP)
 
 
 # ---------------------------------------------------------------------------- generators
@@ -172,6 +180,7 @@ class Vehicle:
         self._log = open(log_path, "w")  # noqa: SIM115
         self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, text=True)
         self.received: list = []
+        self.markers_sent = 0
 
     def pump(self, timeout: float = 0.0) -> list:
         """Everything the vehicle sent since the last call (kept in ``received``)."""
@@ -204,6 +213,64 @@ class Vehicle:
         addr = next(iter(clients)) if clients else getattr(self.conn, "last_address", None)
         if addr is not None:
             self.conn.port.sendto(data, addr)
+
+    def marker(self) -> int:
+        """Send the next flow-control marker (an unknown command from MARKER_COMP: answered
+        UNSUPPORTED, its ACK addressed to that component); returns its number."""
+        self.markers_sent += 1
+        mav = self.conn.mav
+        comp, mav.srcComponent = mav.srcComponent, MARKER_COMP
+        try:  # (through the connection: signed when signing is on)
+            mav.command_long_send(SYSID, 1, MARKER_CMD, 0, self.markers_sent, 0, 0, 0, 0, 0, 0)
+        finally:
+            mav.srcComponent = comp
+        return self.markers_sent
+
+    def markers_acked(self) -> int:
+        return sum(1 for m in self.received if is_marker_ack(m))
+
+    def wait_marker(self, k: int, timeout: float = 120.0) -> bool:
+        """Pump until marker ``k`` is ACKed: the vehicle has handled everything sent before it
+        (one socket, read in order).  A wall-clock timeout for a loaded machine, no threshold."""
+        deadline = time.monotonic() + timeout
+        while self.markers_acked() < k:
+            if time.monotonic() >= deadline or self.proc.poll() is not None:
+                return False
+            self.pump(0.02)
+        return True
+
+    def send_paced(self, frames: list[bytes], chunk: int = CHUNK) -> dict:
+        """Send ``frames`` as fast as the vehicle takes them: a marker after every ``chunk``, and
+        at most two chunks unread (else the kernel drops what overflows the vehicle's socket
+        buffer on a loaded machine, and a lost command looks like an unanswered one)."""
+        late = 0
+        for i, data in enumerate(frames):
+            self.send_raw(data)
+            if i % 16 == 15:
+                self.pump(0.002)  # what the vehicle sends is drained meanwhile
+            if i % chunk == chunk - 1:
+                k = self.marker()
+                if k > 1 and not self.wait_marker(k - 1):
+                    late += 1
+        k = self.marker()
+        return {"markers": k, "markers_late": late + (not self.wait_marker(k))}
+
+    def socket_drops(self) -> dict:
+        """Datagrams the kernel dropped on the vehicle's socket and on ours (/proc/net/udp)."""
+        ports = {"vehicle": (getattr(self.conn, "last_address", None) or (None, None))[1],
+                 "client": self.port}
+        out = {}
+        try:
+            lines = Path("/proc/net/udp").read_text().splitlines()[1:]
+        except OSError:
+            return out
+        for ln in lines:
+            f = ln.split()
+            port = int(f[1].split(":")[1], 16)
+            for who, p in ports.items():
+                if p == port:
+                    out[who] = int(f[-1])
+        return out
 
     def stop(self) -> str:
         if self.proc.poll() is None:
@@ -345,10 +412,16 @@ def signed_phase(v: Vehicle, rnd: random.Random, cmds: list, n: int = 600) -> di
     msgs = rnd.sample(cmds, min(n, len(cmds)))
     msgs += [adversarial_message(cls, rnd) for cls in MESSAGE_CLASSES if cls.id not in SIGNING_OTHERS_ONLY]
     rnd.shuffle(msgs)
+    late = 0
     for i, m in enumerate(msgs):
         v.conn.mav.send(m)
         if i % 16 == 15:
-            v.pump(0.004)
+            v.pump(0.002)
+        if i % CHUNK == CHUNK - 1:
+            k = v.marker()
+            late += k > 1 and not v.wait_marker(k - 1)
+    late += not v.wait_marker(v.marker())
+    out["signed_markers_late"] = late
     unsigned = new_codec(255, 190)  # no key: must be ignored
     v.send_raw(M.MAVLink_command_long_message(SYSID, 1, M.MAV_CMD_GET_MESSAGE_INTERVAL, 0, 4242,
                                               0, 0, 0, 0, 0, 0).pack(unsigned))
@@ -380,7 +453,7 @@ def run_fuzz(log_path, seed: int, variants: int, raw_variants: int, extra_args: 
     report: dict = {}
     t_start = time.monotonic()
     try:
-        hb = v.wait("HEARTBEAT", 120.0)
+        hb = v.wait("HEARTBEAT", 300.0)  # (a cold numba cache on a loaded machine: minutes)
         assert hb is not None, v.stop()
         # warm: numba compiles some kernels at their first call (autopilot, sensors), which can
         # stall a loaded machine for many seconds; fuzz a vehicle that has flown 3 s already
@@ -414,13 +487,10 @@ def run_fuzz(log_path, seed: int, variants: int, raw_variants: int, extra_args: 
             if m.target_system in (0, SYSID) and m.target_component in (0, 1):
                 addressed[m.command] = addressed.get(m.command, 0) + 1
         t0 = time.monotonic()
-        for i, (_, data) in enumerate(frames):
-            v.send_raw(data)
-            if i % 16 == 15:
-                v.pump(0.004)  # ~3000 datagrams/s; what the vehicle sends is drained meanwhile
+        report.update(v.send_paced([data for _, data in frames]))
         report["sent"] = len(frames)
         report["send_s"] = round(time.monotonic() - t0, 1)
-        settle(v)  # the queue drains; late ACKs arrive
+        settle(v)  # late ACKs arrive
         report["settle_s"] = round(time.monotonic() - t0, 1)
         assert v.proc.poll() is None, "the vehicle exited during the fuzz:\n" + v.stop()[-4000:]
         acks: dict[int, int] = {}
@@ -448,6 +518,7 @@ def run_fuzz(log_path, seed: int, variants: int, raw_variants: int, extra_args: 
         report["bad_data"] = sum(1 for m in v.received if m.get_type() == "BAD_DATA")
         report["nonfinite"] = sorted({b for m in v.received for b in nonfinite_fields(m)})
         report["received"] = len(v.received)
+        report["socket_drops"] = v.socket_drops()
         report["types_received"] = len({m.get_type() for m in v.received})
     finally:
         out = v.stop()
@@ -462,7 +533,8 @@ def check(report: dict) -> None:
     assert report["errors"] == [], report["errors"]
     assert report["nonfinite"] == [], report["nonfinite"]
     assert report["bad_data"] == 0, report
-    assert report["unanswered"] == {}, report["unanswered"]
+    assert report["unanswered"] == {}, {k: report.get(k) for k in (
+        "unanswered", "socket_drops", "markers", "markers_late", "send_s", "settle_s")}
     assert report["params_answered"], report
     # DO_FENCE_ENABLE p1 = 0 is a legitimate FENCE_ENABLE = 0 (its default); nothing else may move
     assert set(report["params_changed"]) <= {"FENCE_ENABLE"}, report["params_changed"]
@@ -477,7 +549,8 @@ def check(report: dict) -> None:
 def test_fuzz_every_message_and_command(tmp_path, record_property):
     """The CI run: every message type 3 times typed + 2 times raw, every command 12 x 2 ways."""
     report = run_fuzz(tmp_path / "vehicle.log", seed=1, variants=3, raw_variants=2)
-    record_property("fuzz", {k: report[k] for k in ("sent", "send_s", "received")})
+    record_property("fuzz", {k: report.get(k) for k in ("sent", "send_s", "received", "markers_late",
+                                                        "socket_drops")})
     check(report)
 
 

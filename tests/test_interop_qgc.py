@@ -93,33 +93,61 @@ class QgcLike:
                 return ack
         return None
 
-    def param_download(self, drop_every: int = 7) -> dict[str, float]:
-        """PARAM_REQUEST_LIST, then PARAM_REQUEST_READ by index for each index missing (here every
-        ``drop_every``-th is ignored on purpose the first time), as QGC's ParameterManager does."""
-        got: dict[int, tuple[str, float]] = {}
+    #: QGC's ParameterManager: PARAM_REQUEST_LIST again after 5 s of nothing (4 retries), then
+    #: the missing indices re-requested in batches of 10, each index at most 5 times, the wait
+    #: restarted by every PARAM_VALUE that comes (here with wall-clock timeouts generous enough
+    #: for a loaded machine: the vehicle at --speedup max floods this link with telemetry)
+    LIST_RETRIES, READ_RETRIES, READ_BATCH, PARAM_WAIT_S = 4, 5, 10, 5.0
+
+    def _collect(self, got: dict, pending, wait_s: float, drop=lambda i: False) -> int | None:
+        """Store every PARAM_VALUE that comes while ``pending(param_count seen so far)`` holds,
+        until none came for ``wait_s``; returns the last param_count seen."""
         total = None
-        self.mav.param_request_list_send(1, 1)
-        while True:
-            m = self.recv("PARAM_VALUE", 2.0)
+        while pending(total):
+            m = self.recv("PARAM_VALUE", wait_s)
             if m is None:
                 break
             total = m.param_count
-            if m.param_index % drop_every == 3 and m.param_index not in got:
-                continue  # "lost"
-            got[m.param_index] = (m.param_id, m.param_value)
-            if len(got) == total:
+            if 0 <= m.param_index < total and not drop(m.param_index):
+                got[m.param_index] = (m.param_id, m.param_value)
+        return total
+
+    def param_download(self, drop_every: int = 7) -> dict[str, float]:
+        """PARAM_REQUEST_LIST, then PARAM_REQUEST_READ by index for each index missing (here every
+        ``drop_every``-th is ignored on purpose the first time it comes), as QGC's ParameterManager
+        does."""
+        got: dict[int, tuple[str, float]] = {}
+        dropped: set[int] = set()
+        total = None
+
+        def drop(i: int) -> bool:  # "lost": the first copy of every drop_every-th index
+            if i % drop_every == 3 and i not in got and i not in dropped:
+                dropped.add(i)
+                return True
+            return False
+
+        for _ in range(1 + self.LIST_RETRIES):
+            self.mav.param_request_list_send(1, 1)
+            total = self._collect(got, lambda n: n is None or len(got) < n, self.PARAM_WAIT_S,
+                                  drop) or total
+            if total:
                 break
         assert total, "no PARAM_VALUE"
-        missing = [i for i in range(total) if i not in got]
-        assert missing, "nothing was dropped: the re-request path was not exercised"
-        for i in missing:
-            for _ in range(3):
-                self.mav.param_request_read_send(1, 1, b"", i)
-                m = self.recv("PARAM_VALUE", 2.0, cond=lambda m, i=i: m.param_index == i)
-                if m is not None:
-                    got[i] = (m.param_id, m.param_value)
+        assert dropped, "nothing was dropped: the re-request path was not exercised"
+        tries: dict[int, int] = {}
+        while missing := [i for i in range(total) if i not in got]:
+            batch = missing[:self.READ_BATCH]
+            for i in batch:
+                tries[i] = tries.get(i, 0) + 1
+                if tries[i] > self.READ_RETRIES:
                     break
-        assert len(got) == total, f"{total - len(got)} parameters never arrived"
+                self.mav.param_request_read_send(1, 1, b"", i)
+            else:
+                self._collect(got, lambda n, b=batch: any(i not in got for i in b),
+                              self.PARAM_WAIT_S)
+                continue
+            break
+        assert len(got) == total, f"{total - len(got)} parameters never arrived (tries {tries})"
         return {name: value for name, value in got.values()}
 
     def upload_int_only(self, items) -> None:
@@ -161,7 +189,7 @@ def test_qgc_connection_sequence_then_mission_and_rtl(tmp_path):
     api = Watcher()
     veh = start_vehicle(tmp_path, gcs.port, api.port, "max")
     try:
-        assert gcs.recv("HEARTBEAT", 120) is not None, "vehicle did not start"
+        assert gcs.recv("HEARTBEAT", 300) is not None, "vehicle did not start"  # (cold numba)
         # AUTOPILOT_VERSION via REQUEST_MESSAGE
         ack = gcs.cmd(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
         assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
