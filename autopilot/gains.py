@@ -22,7 +22,8 @@ The heading loop adds roll-rate and roll-angle feedback to the I-PD (delta_r = .
 k_phi phi); its five gains give the closed lateral loop (eq. 54 lateral payload states, brake lag,
 the loop's low-passes) its largest degree of stability, with a small penalty on the gains' size
 (``_lateral_design``); the turn-rate feed-forward is the inverse steady yaw-rate gain of the plant
-with the roll feedback closed.  Calm paper scenario with the estimator in the loop: heading within
+with the roll feedback closed, from the nonlinear model's steady turns (``_turn_rate_ff``; the
+linear model's value is kept in the design record).  Calm paper scenario with the estimator in the loop: heading within
 0.5 deg and u_c within 0.13 m/s after 30 s (the LQ servo on heading and rates alone reached a
 degree of stability of ~0.08 1/s and left ~4 deg and ~0.25 m/s).
 
@@ -255,7 +256,8 @@ def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: flo
     # a 90 deg turn ringing for a minute; the payload's roll angle is what damps the swing)
     At0 = lateral_design_model(Ap, Bp, _with(w, roll_damper=0.0))[0]
     G_hdg, margin_lat, ev_lat = _lateral_design(At0, w)
-    ff_lat = _lateral_rate_ff(At0, w, G_hdg)
+    ff_lin = _lateral_rate_ff(At0, w, G_hdg)
+    ff_lat, ff_points = _turn_rate_ff(model, tr, G_hdg, alt_msl_m)
     # speed: the brake sum flies only ~0.013 above its lower stop at the trim, so the P part's response
     # to the noise of the u_c estimate (~0.06 m/s) is clipped on one side and rectified into extra
     # brake (u_c settles low, the loop limit-cycles on the stop): |Kp_u| is capped at de* / sigma_u
@@ -272,6 +274,8 @@ def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: flo
         "poles_lateral": [complex(e) for e in ev_lat],
         "lateral_degree_of_stability": margin_lat,
         "speed_kp_lq": float(G_lon[1, 1]),
+        "hdg_rate_ff_linear": ff_lin,
+        "hdg_rate_ff_turn_trims": ff_points,
         "cost_longitudinal": J_lon,
         "weights": asdict(w),
     }
@@ -360,6 +364,43 @@ def _lateral_rate_ff(At0, w: Weights, gains) -> float:
     keep = [i for i in range(A.shape[0]) if i not in (6, 9)]  # drop the heading states (integrators)
     xs = -np.linalg.solve(A[np.ix_(keep, keep)], B[keep])
     return float(1.0 / xs[keep.index(2)])
+
+
+#: brake differences of the steady-turn trims behind the turn-rate feed-forward: turn rates of
+#: ~3-10 deg/s at 8 m/s, the loiters' range (a 60-80 m circle in calm air turns at 6-8 deg/s)
+FF_TURN_DELTA_R = (0.03, 0.06, 0.09)
+
+
+def _turn_rate_ff(model, level, gains, alt_msl_m: float) -> tuple[float, list]:
+    """delta_r per rad/s of commanded turn rate from the model's steady turns (``trim_turn`` at the
+    level-flight thrust, one line pulled): in each, the brake difference the loop must command is
+    the trim's delta_r plus what the roll-rate and roll-angle feedback take away (k_roll p_p +
+    k_phi phi_p, payload axes); the feed-forward is the least-squares slope of that against the
+    payload yaw rate r_p, through the origin.  The linearisation at straight flight
+    (:func:`_lateral_rate_ff`, ~0.98) over-predicts it by ~15 %: a 90 deg heading step ran ~20 deg
+    past its reference, and a loiter turned 15-20 deg ahead of its set point."""
+    from ppg_sitl.analysis.trim import TrimError, trim_turn
+    from ppg_sitl.model.dynamics import IP, IPHI, IPSPC, ITHE, ITHPC
+    from ppg_sitl.model.frames import C_bn, T_pc, euler_from_C_bn
+
+    kroll, kphi = float(gains[3]), float(gains[4])
+    pts = []
+    for dr in FF_TURN_DELTA_R:
+        try:
+            t = trim_turn(model, dr, thrust_N=float(level.thrust_N), alt_msl_m=alt_msl_m)
+        except TrimError:
+            continue
+        X = t.X
+        Tt = T_pc(X[ITHPC], X[IPSPC]).T  # canopy -> payload axes
+        phi_p = float(euler_from_C_bn(Tt @ C_bn(X[IPHI], X[ITHE], 0.0))[0])
+        w_p = Tt @ X[IP:IP + 3]
+        need = dr + kroll * float(w_p[0]) + kphi * phi_p
+        pts.append((float(w_p[2]), need))
+    if not pts:
+        raise TrimError("no steady turn for the turn-rate feed-forward")
+    r = np.array([p[0] for p in pts])
+    need = np.array([p[1] for p in pts])
+    return float(np.dot(r, need) / np.dot(r, r)), [list(p) for p in pts]
 
 
 def lateral_design_model(Ap, Bp, w: Weights):
