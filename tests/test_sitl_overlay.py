@@ -226,3 +226,40 @@ def test_vehicle_parameter_overlays_reach_the_simulation(tmp_path):
         p = write_overlay(tmp_path / f"{effect}.yaml", "default", base, effect, values)
         sim = Simulation(load_vehicle(p))
         assert sim.P[slot] == pytest.approx(want, rel=1e-12)
+
+
+@pytest.mark.slow
+def test_round_trip_synth_diagnose_overlay_run_diagnose(tmp_path):
+    """synth an IMU bias -> diagnose names it and writes the overlay -> `run --vehicle overlay` (the
+    bundled autopilot flying, 90 s) -> diagnose of that tlog finds the same biases again (plus the
+    run's own turn-on draw, which the seed fixes)."""
+    import json
+
+    from ppg_sitl.sim.sensors import SensorSuite
+
+    gyro, acc = (0.012, -0.006, 0.008), (0.25, -0.2, 0.3)
+    hide = ",".join([f"gyro_bias_{a}={v}" for a, v in zip("xyz", gyro)]
+                    + [f"acc_bias_{a}={v}" for a, v in zip("xyz", acc)])
+
+    def cli(*args):
+        r = subprocess.run([sys.executable, "-m", "ppg_sitl.cli", *map(str, args)], capture_output=True,
+                           text=True, timeout=1200, cwd=ROOT)
+        assert r.returncode == 0, r.stdout + r.stderr
+        return r.stdout
+
+    cli("synth", "--hide", f"imu_bias:{hide}", "--duration", 60, "--seed", 4, "--out", tmp_path / "s.csv")
+    overlay = tmp_path / "overlay.yaml"
+    d1 = json.loads(cli("diagnose", tmp_path / "s.csv", "--json", "--no-progress", "--overlay", overlay))
+    assert d1["cause"] == "imu_bias" and d1["overlay"] == str(overlay)
+    fitted = load_vehicle(overlay).extensions
+    np.testing.assert_allclose(fitted.gyro_bias_rad_s, gyro, atol=3e-4)
+    tlog, _ = run_sitl(tmp_path, str(overlay), "overlay", duration=90.0, autopilot=None, seed=2)
+    d2 = json.loads(cli("diagnose", tlog, "--json", "--no-progress", "--overlay", tmp_path / "o2.yaml"))
+    cand = next(c for c in d2["candidates"] if c["name"] == "imu_bias")
+    on = SensorSuite(load_vehicle("default").sensors, 0.0, 0.0, 0.0, seed=2)  # the run's turn-on draw
+    want_g = np.add(fitted.gyro_bias_rad_s, on.gyro_bias)
+    want_a = np.add(fitted.acc_bias_m_s2, on.accel_bias)
+    got_g = [cand["parameters"][f"gyro_bias_{a}"]["value"] for a in "xyz"]
+    got_a = [cand["parameters"][f"acc_bias_{a}"]["value"] for a in "xyz"]
+    np.testing.assert_allclose(got_g, want_g, atol=1.5e-3)  # (the closed-loop tlog replays less well)
+    np.testing.assert_allclose(got_a, want_a, atol=0.03)
