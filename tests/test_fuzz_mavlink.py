@@ -208,9 +208,12 @@ class Vehicle:
                 return None
         return None
 
-    def send_raw(self, data: bytes) -> None:
+    def vehicle_addr(self):
         clients = getattr(self.conn, "clients", None)
-        addr = next(iter(clients)) if clients else getattr(self.conn, "last_address", None)
+        return next(iter(clients)) if clients else getattr(self.conn, "last_address", None)
+
+    def send_raw(self, data: bytes) -> None:
+        addr = self.vehicle_addr()
         if addr is not None:
             self.conn.port.sendto(data, addr)
 
@@ -257,8 +260,7 @@ class Vehicle:
 
     def socket_drops(self) -> dict:
         """Datagrams the kernel dropped on the vehicle's socket and on ours (/proc/net/udp)."""
-        ports = {"vehicle": (getattr(self.conn, "last_address", None) or (None, None))[1],
-                 "client": self.port}
+        ports = {"vehicle": (self.vehicle_addr() or (None, None))[1], "client": self.port}
         out = {}
         try:
             lines = Path("/proc/net/udp").read_text().splitlines()[1:]
