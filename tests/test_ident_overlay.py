@@ -59,3 +59,31 @@ def test_simulate_flies_the_extensions(tmp_path):
     _, windy = simulate(Model.load(w), 3.0, "none", output_rate_hz=10)
     drift = windy[-1, col["y_e"]] - nominal[-1, col["y_e"]]
     assert drift == pytest.approx(3.0 * 3.0, rel=1e-3)  # the air mass carries it east
+
+
+def test_extensions_read_back_as_the_effects_that_wrote_them(tmp_path):
+    """overlay_mapping and extension_values are inverses for every effect the extensions hold, and
+    apply_extensions puts them into a replay variant as the effect's own apply does."""
+    from ppg_sitl.ident import effects as fx
+    from ppg_sitl.ident.overlay import EXTENSION_EFFECTS, apply_extensions, extension_values
+
+    model = Model.load("default")
+    rng = np.random.default_rng(5)
+    for name in EXTENSION_EFFECTS:
+        e = fx.get(name)
+        values = e.random(model, rng)
+        p = write_overlay(tmp_path / f"{name}.yaml", "default", model.vehicle, name, values)
+        m = Model.load(p)
+        back = extension_values(m.vehicle.extensions)
+        assert list(back) == [name]
+        assert back[name] == pytest.approx(values, rel=1e-12, abs=1e-15)
+        if name == "turbulence":
+            continue
+        want = fx.nominal_variant(model)
+        e.apply(want, fx.values_of(e, model, values))
+        got = apply_extensions(m, fx.nominal_variant(model))
+        for f in ("P", "xp", "wind", "gyro_bias", "acc_bias", "imu_rot"):
+            np.testing.assert_array_equal(getattr(got, f), getattr(want, f), err_msg=f"{name}.{f}")
+        assert (got.roll is None) == (want.roll is None)
+        if want.roll is not None:
+            np.testing.assert_array_equal(got.roll, want.roll)

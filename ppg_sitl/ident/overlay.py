@@ -55,6 +55,47 @@ def overlay_mapping(vehicle, effect: str, values: dict[str, float]) -> dict:
     raise ValueError(f"{effect}: no vehicle overlay for this effect")
 
 
+#: the effects an overlay writes into ``extensions`` (the others change vehicle sections)
+EXTENSION_EFFECTS = ("wind", "turbulence", "actuator_lag", "thrust_line", "imu_bias", "imu_misalignment",
+                     "relative_roll")
+
+
+def extension_values(ext) -> dict[str, dict[str, float]]:
+    """The inverse of :func:`overlay_mapping` for the ``extensions`` section: effect -> its
+    parameter values, for every effect the section turns on (all zero: none)."""
+    out: dict[str, dict[str, float]] = {}
+    if ext.wind_n_m_s or ext.wind_e_m_s or ext.wind_d_m_s:
+        out["wind"] = {"wind_n_m_s": ext.wind_n_m_s, "wind_e_m_s": ext.wind_e_m_s,
+                       "wind_d_m_s": ext.wind_d_m_s}
+    if ext.turbulence_sigma_m_s > 0.0:
+        out["turbulence"] = {"sigma_m_s": ext.turbulence_sigma_m_s, "length_m": ext.turbulence_length_m}
+    if ext.brake_tau_s > 0.0 or ext.motor_tau_s > 0.0:
+        out["actuator_lag"] = {"brake_tau_s": ext.brake_tau_s, "motor_tau_s": ext.motor_tau_s}
+    if ext.thrust_offset_m or ext.thrust_angle_deg:
+        out["thrust_line"] = {"offset_m": ext.thrust_offset_m, "angle_deg": ext.thrust_angle_deg}
+    if any(ext.gyro_bias_rad_s) or any(ext.acc_bias_m_s2):
+        out["imu_bias"] = {**{f"gyro_bias_{a}": b for a, b in zip("xyz", ext.gyro_bias_rad_s)},
+                           **{f"acc_bias_{a}": b for a, b in zip("xyz", ext.acc_bias_m_s2)}}
+    if any(ext.imu_misalignment_deg):
+        out["imu_misalignment"] = dict(zip(("roll_deg", "pitch_deg", "yaw_deg"), ext.imu_misalignment_deg))
+    if ext.k_roll > 0.0:
+        out["relative_roll"] = {"k_roll": ext.k_roll, "c_roll": ext.c_roll}
+    return out
+
+
+def apply_extensions(model, v):
+    """Put the vehicle's ``extensions`` into the replay variant ``v`` with the effects' own
+    ``apply`` (what the diagnosis's nominal model needs to treat an overlay as the vehicle; the
+    turbulence, a random field, is left out).  Returns ``v``."""
+    from ppg_sitl.ident import effects as fx
+
+    for name, vals in extension_values(model.vehicle.extensions).items():
+        if name != "turbulence":
+            e = fx.get(name)
+            e.apply(v, fx.values_of(e, model, vals))
+    return v
+
+
 def base_reference(vehicle_arg: str, out: Path) -> str:
     """How the overlay names its base: a bundled name, or the base file's absolute path."""
     p = resolve_vehicle_path(vehicle_arg)
