@@ -20,7 +20,11 @@ Definitions (all positions are the true state, from HIL_STATE_QUATERNION):
   converged (about 10 s after a start) the autopilot does not steer.  ``max_cross_track_all_m``
   includes the turns.  Legs to a loiter stop counting within two loiter radii
   of its centre, and the circling after a loiter is reached is reported as
-  ``loiter`` (mean radius and the worst deviation after 20 s on the circle);
+  ``loiter`` (mean radius and the worst deviation after 20 s on the circle; a LOITER_TURNS /
+  LOITER_TIME circles from its MISSION_ITEM_REACHED, on arrival, until MISSION_CURRENT moves on).
+  A leg to a NAV_LAND counts until it first comes within two loiter radii of the landing point
+  (the landing then flies its own pattern: a descending circle, downwind, the final), and its
+  descent is not an altitude error;
 * ``max_altitude_error_m``: |altitude - the target item's altitude| from the
   leg's altitude capture (within 2 m);
 * ``energy_Wh``: the battery's V * I (SYS_STATUS) integrated over the flight;
@@ -49,6 +53,7 @@ CAPTURE_XT_M = 5.0
 CAPTURE_COURSE_RAD = math.radians(30.0)  #: a leg is captured on its line within this of its course
 TURN_RAD_DEFAULT_M = 80.0  #: the autopilot's WP_TURN_RAD default (the turn zone without the param)
 CAPTURE_ALT_M = 2.0
+LAND_LOITER_RAD_DEFAULT_M = 80.0  #: the autopilot's LOITER_RAD default (a landing's descent circle)
 LOITER_SETTLE_S = 20.0
 STALE_CURRENT_S = 1.5  #: a MISSION_CURRENT naming an earlier item this soon after a switch is stale
 
@@ -207,8 +212,10 @@ def _targets_over_time(rec: Recorder, items: list[Item], nav_seqs: list[int]):
             reached.add(s)
             it = by_seq.get(s)
             new = next_nav(s)
-            if it is not None and it.command in LOITER_COMMANDS | {M.MAV_CMD_NAV_RETURN_TO_LAUNCH} and new is None:
-                new = s  # the last loiter / RTL: keeps circling there
+            if it is not None and (it.command in LOITER_COMMANDS or (
+                    it.command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH and new is None)):
+                new = s  # a loiter (reached on arrival) circles there until MISSION_CURRENT moves on;
+                #          the last RTL keeps circling at home
         else:
             new = s if s in nav_seqs else next_nav(s - 1)
             if (new is not None and new < (target or 0) and new in reached
@@ -257,6 +264,8 @@ def _track_metrics(rep: Report, m: Mission, rec: Recorder, st: np.ndarray, loc: 
         it = by_seq[target]
         if it.command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             tlat, tlon, talt = home[0], home[1], math.nan
+        elif it.command == M.MAV_CMD_NAV_LAND:  # the descent to the ground is not an altitude error
+            tlat, tlon, talt = it.lat_deg, it.lon_deg, math.nan
         elif it.has_position:
             tlat, tlon, talt = it.lat_deg, it.lon_deg, _item_alt_msl(it, home_alt)
         else:
@@ -299,6 +308,12 @@ def _track_metrics(rep: Report, m: Mission, rec: Recorder, st: np.ndarray, loc: 
             rad = max(abs(it.param3) if it.param3 else 0.0, abs(it.param2) if it.command in (
                 M.MAV_CMD_NAV_LOITER_TIME, M.MAV_CMD_NAV_LOITER_TO_ALT) else 0.0, 30.0)
             keep = np.hypot(n[sel] - tn, e[sel] - te) > 2 * rad
+        elif it.command == M.MAV_CMD_NAV_LAND:
+            # a landing flies its own pattern (a descending circle over the point, downwind, the
+            # final into the wind): the leg counts until it first comes within two loiter radii
+            rad = max(float(rep.params.get("LOITER_RAD", LAND_LOITER_RAD_DEFAULT_M)), 30.0)
+            near = np.nonzero(np.hypot(n[sel] - tn, e[sel] - te) <= 2 * rad)[0]
+            keep = np.arange(len(sel)) < (near[0] if len(near) else len(sel))
         xa = np.abs(xt[keep])
         xt_all.extend(xa.tolist())
         # captured: on the line and flying along it (a first leg starts on its own line, at

@@ -22,7 +22,8 @@ log = logging.getLogger("ppg_sitl.sitl.process")
 TRUTH_COLUMNS = ["t", "pos_ned_0", "pos_ned_1", "pos_ned_2", "vel_ned_0", "vel_ned_1", "vel_ned_2",
                  "q_p_0", "q_p_1", "q_p_2", "q_p_3", "euler_p_0", "euler_p_1", "euler_p_2",
                  "omega_p_0", "omega_p_1", "omega_p_2", "airspeed_m_s", "alpha_c", "beta_c",
-                 "theta_pc", "psi_pc", "alt_msl_m", "delta_left", "delta_right", "thrust_N"]
+                 "theta_pc", "psi_pc", "alt_msl_m", "delta_left", "delta_right", "thrust_N",
+                 "wind_ned_0", "wind_ned_1", "wind_ned_2"]
 
 #: (Truth attribute, index or None) of each TRUTH_COLUMNS entry after "t": "q_p_2" is q_p[2]
 _TRUTH_FIELDS = [(c[:-2], int(c[-1])) if c[-2:] in ("_0", "_1", "_2", "_3") else (c, None)
