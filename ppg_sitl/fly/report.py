@@ -17,8 +17,8 @@ Definitions (all positions are the true state, from HIL_STATE_QUATERNION):
   leg, or one cut short by a loiter) counts nothing.  The first leg (from where
   the vehicle was when AUTO was sent) counts from its capture only: the vehicle
   leaves its loiter on whatever course it had, and until its estimator has
-  converged (about 10 s after a start) the autopilot does not steer.  ``max_cross_track_all_m``
-  includes the turns.  Legs to a loiter stop counting within two loiter radii
+  converged (about 10 s after a start) the autopilot holds level on its start
+  heading.  ``max_cross_track_all_m`` includes the turns.  Legs to a loiter stop counting within two loiter radii
   of its centre, and the circling after a loiter is reached is reported as
   ``loiter`` (mean radius and the worst deviation after 20 s on the circle; a LOITER_TURNS /
   LOITER_TIME circles from its MISSION_ITEM_REACHED, on arrival, until MISSION_CURRENT moves on).
