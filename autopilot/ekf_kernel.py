@@ -293,7 +293,8 @@ def height_row(P, dx, d_err, r):
 K_QACC, K_QGYR, K_QBG, K_QWIND, K_RMAG, K_MREF, K_RBARO, K_RPITOT, K_RSIDE, K_GATE, K_VMIN = (
     0, 1, 2, 3, 4, 5, 8, 9, 10, 11, 12)
 K_BETA_K, K_BETA_MAX, K_BETA_TAU, K_ARM = 13, 14, 15, 16
-N_PRM = 17
+K_UC_K0, K_UC_K1, K_UC_U0, K_TAN_ALPHA = 17, 18, 19, 20  #: the outputs' u_c fit and tan(EK_ALPHA)
+N_PRM = 21
 
 
 @_jit
@@ -353,14 +354,80 @@ def gps_step(x, P, dx, pos_err, vel_err, r_pos, r_vel, gate):
     return used
 
 
-N_OUT = 25
+@_jit
+def delayed(hist, hk, t, out):
+    """out[0:6] = the nominal p, v at time t, interpolated in the ring buffer ``hist`` (rows t, p,
+    v; the newest at hk - 1).  False: the history does not reach back to t."""
+    n = hist.shape[0]
+    for j in range(1, n):
+        i = (hk - j) % n
+        ti = hist[i, 0]
+        if ti <= t:
+            if ti == -math.inf:  # an empty slot
+                return False
+            i1 = (i + 1) % n
+            t1 = hist[i1, 0]
+            if j == 1 or not t1 > ti:  # the newest entry, or two sharing a time stamp
+                for c in range(6):
+                    out[c] = hist[i, 1 + c]
+                return True
+            f = (t - ti) / (t1 - ti)
+            for c in range(6):
+                out[c] = hist[i, 1 + c] + f * (hist[i1, 1 + c] - hist[i, 1 + c])
+            return True
+    return False
 
 
 @_jit
-def outputs(x, P, gyro, out):
+def gps_fix(x, P, dx, hist, hk, t_meas, n, e, vel, r_pos, r_vel, gate, past):
+    """A GPS fix (NED position n, e and velocity ``vel``, measured at t_meas): innovations against
+    the delayed state (``past`` receives it), the rows, inject; the history moves with the
+    correction, so a later fix is compared consistently.  Returns the rows used, -1 when the
+    history does not reach back to t_meas (nothing changed)."""
+    if not delayed(hist, hk, t_meas, past):
+        return -1
+    pos_err = np.empty(2)
+    pos_err[0] = n - past[0]
+    pos_err[1] = e - past[1]
+    vel_err = np.empty(3)
+    for i in range(3):
+        vel_err[i] = vel[i] - past[3 + i]
+    before = x[0:6].copy()
+    used = gps_step(x, P, dx, pos_err, vel_err, r_pos, r_vel, gate)
+    for c in range(6):
+        d = x[c] - before[c]
+        for i in range(hist.shape[0]):
+            hist[i, 1 + c] += d
+    return used
+
+
+@_jit
+def imu_update(x, P, dx, gyro, accel, gyro_prev, accel_prev, dt, mag_b, baro_d, u_pitot, prm, hist,
+               hk, t, out):
+    """:func:`imu_step`, then (when used) the history row ``hk`` (t, p, v) and the
+    :func:`outputs` with the NED specific force in out[28:31], in one call.  Returns the status
+    of imu_step (out is not written unless 0)."""
+    f_n, status = imu_step(x, P, dx, gyro, accel, gyro_prev, accel_prev, dt, mag_b, baro_d, u_pitot,
+                           prm)
+    if status == 0:
+        hist[hk, 0] = t
+        for c in range(6):
+            hist[hk, 1 + c] = x[c]
+        outputs(x, P, gyro, u_pitot, prm, out)
+        out[28:31] = f_n
+    return status
+
+
+N_OUT = 31
+
+
+@_jit
+def outputs(x, P, gyro, u_pitot, prm, out):
     """The navigation outputs in one vector: pos (0:3), vel (3:6), quat (6:10), roll pitch yaw
-    (10:13), bias-corrected gyro (13:16), wind N E (16:18), 1-sigma horizontal position (18),
-    horizontal wind (19), attitude (20), payload-y, -x air velocity (21, 22), |air velocity| (23), payload-z air velocity (24)."""
+    (10:13), bias-corrected gyro (13:16), wind N E 0 (16:19), 1-sigma horizontal position (19),
+    horizontal wind (20), attitude (21), payload-y, -x air velocity (22, 23), |air velocity| (24),
+    payload-z air velocity (25), true airspeed and u_c (26, 27; 0 without a pitot reading,
+    u_pitot <= 0); out[28:31] is left to :func:`imu_update` (the specific force)."""
     out[0:6] = x[0:6]
     q = x[IQ:IQ + 4]
     out[6:10] = q
@@ -371,14 +438,37 @@ def outputs(x, P, gyro, out):
     out[12] = math.atan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
     out[13:16] = gyro - x[IBG:IBG + 3]
     out[16:18] = x[IW:IW + 2]
-    out[18] = math.sqrt(P[EP, EP] + P[EP + 1, EP + 1])
-    out[19] = math.sqrt(P[EW, EW] + P[EW + 1, EW + 1])
-    out[20] = math.sqrt(P[ETH, ETH] + P[ETH + 1, ETH + 1] + P[ETH + 2, ETH + 2])
+    out[18] = 0.0
+    out[19] = math.sqrt(P[EP, EP] + P[EP + 1, EP + 1])
+    out[20] = math.sqrt(P[EW, EW] + P[EW + 1, EW + 1])
+    out[21] = math.sqrt(P[ETH, ETH] + P[ETH + 1, ETH + 1] + P[ETH + 2, ETH + 2])
     R = dcm(q)
     a0 = x[IV] - x[IW]
     a1 = x[IV + 1] - x[IW + 1]
     a2 = x[IV + 2]
-    out[21] = R[0, 1] * a0 + R[1, 1] * a1 + R[2, 1] * a2
-    out[22] = R[0, 0] * a0 + R[1, 0] * a1 + R[2, 0] * a2
-    out[23] = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-    out[24] = R[0, 2] * a0 + R[1, 2] * a1 + R[2, 2] * a2
+    side = R[0, 1] * a0 + R[1, 1] * a1 + R[2, 1] * a2
+    ab_x = R[0, 0] * a0 + R[1, 0] * a1 + R[2, 0] * a2
+    ab_n = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    ab_z = R[0, 2] * a0 + R[1, 2] * a1 + R[2, 2] * a2
+    out[22] = side
+    out[23] = ab_x
+    out[24] = ab_n
+    out[25] = ab_z
+    u = u_pitot
+    if u > 0.0:
+        # the payload's air velocity: the estimated direction a_b = R^T (v - w), scaled to the
+        # pitot's reading of its x component; then the canopy's: minus the swing w x (0, 0, L)
+        if ab_x > 0.5 * ab_n > 0.0:
+            k = u / ab_x
+            ax, ay, az = u, side * k, ab_z * k
+        else:
+            ax, ay, az = u, 0.0, u * prm[K_TAN_ALPHA]
+        arm = prm[K_ARM]
+        ax -= out[14] * arm
+        ay += out[13] * arm
+        airspeed = math.sqrt(ax * ax + ay * ay + az * az)
+        out[26] = airspeed
+        out[27] = airspeed * (prm[K_UC_K0] + prm[K_UC_K1] * (airspeed - prm[K_UC_U0]))
+    else:
+        out[26] = 0.0
+        out[27] = 0.0

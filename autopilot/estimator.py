@@ -108,10 +108,12 @@ def warm_kernels() -> None:
     dx = np.zeros(K.N_ERR)
     v3 = np.array([0.0, 0.0, -K.G])
     prm = np.ones(K.N_PRM)  # positive noises and gate (no division by zero)
+    hist = np.zeros((_HIST, 7))
+    out = np.empty(K.N_OUT)
     K.dcm(x[K.IQ:K.IQ + 4])
-    K.imu_step(x, P, dx, v3, v3, v3, v3, 0.02, v3, 0.0, 0.0, prm)
-    K.gps_step(x, P, dx, np.zeros(2), np.zeros(3), 1.0, 1.0, 5.0)
-    K.outputs(x, P, v3, np.empty(K.N_OUT))
+    K.imu_update(x, P, dx, v3, v3, v3, v3, 0.02, v3, 0.0, 0.0, prm, hist, 0, 0.02, out)
+    K.gps_fix(x, P, dx, hist, 1, 0.02, 0.0, 0.0, v3, 1.0, 1.0, 5.0, np.empty(6))
+    K.outputs(x, P, v3, 0.0, prm, out)
 
 
 class Estimator:
@@ -157,6 +159,10 @@ class Estimator:
         prm[K.K_BETA_MAX] = p["EK_BETA_MAX"]
         prm[K.K_BETA_TAU] = p["EK_BETA_TAU"]
         prm[K.K_ARM] = p["EK_ARM"]
+        prm[K.K_UC_K0] = p["EK_UC_K0"]
+        prm[K.K_UC_K1] = p["EK_UC_K1"]
+        prm[K.K_UC_U0] = p["EK_UC_U0"]
+        prm[K.K_TAN_ALPHA] = math.tan(math.radians(p["EK_ALPHA"]))
         return prm
 
     def reset(self, origin: tuple | None = None) -> None:
@@ -180,6 +186,8 @@ class Estimator:
         self._last_imu = None
         self._prm = None
         self._f_n = np.array([0.0, 0.0, -K.G])
+        self._out = None  #: the outputs of the last filter step (None: compute them afresh)
+        self._past = np.empty(6)
         self.gps_used = 0
         self.gps_rejected = 0
         self.imu_bad = 0  #: IMU samples rejected for a non-finite gyro / accelerometer value
@@ -253,22 +261,8 @@ class Estimator:
 
     def _delayed(self, t: float) -> np.ndarray | None:
         """Nominal p, v at time t, interpolated in the history (None: not that far back)."""
-        h = self._hist
-        k = self._hk
-        # newest entry at k-1; walk back
-        for j in range(1, _HIST):
-            i = (k - j) % _HIST
-            ti = h[i, 0]
-            if ti <= t:
-                if ti == -math.inf:  # an empty slot: the history does not reach back to t
-                    return None
-                i1 = (i + 1) % _HIST
-                t1 = h[i1, 0]
-                if j == 1 or not t1 > ti:  # the newest entry, or two sharing a time stamp
-                    return h[i, 1:7].copy()
-                f = (t - ti) / (t1 - ti)
-                return h[i, 1:7] + f * (h[i1, 1:7] - h[i, 1:7])
-        return None
+        out = np.empty(6)
+        return out if K.delayed(self._hist, self._hk, float(t), out) else None
 
     # ------------------------------------------------------------------ update
     def update(self, t_s: float, imu=None, gps=None) -> NavState:
@@ -311,77 +305,64 @@ class Estimator:
         baro_d = self._origin[2] - float(imu.pressure_alt_m)  # NaN / inf: the kernel drops it
         u = self._pitot(imu)
         self._u_pitot = u
-        f_n, status = K.imu_step(self.x, self.P, self._dx, gyro, accel, self._gyro_prev, self._accel_prev,
-                                 dt, imu.mag, baro_d, u, self._prm)
+        o = np.empty(K.N_OUT)  # fresh each time: the NavState's vectors are views of it
+        # the step, the history row and the outputs in one call
+        status = K.imu_update(self.x, self.P, self._dx, gyro, accel, self._gyro_prev, self._accel_prev,
+                              dt, imu.mag, baro_d, u, self._prm, self._hist, self._hk, t, o)
         if status:  # not used: keep the last good sample as the start of the next step
             if status == 1:
                 self.imu_bad += 1
             else:
                 self.reverted += 1
             return
-        self._f_n = f_n
+        self._out = o
+        self._f_n = o[28:31]
         self._gyro_prev, self._accel_prev = gyro, accel
         self._t_imu = t
-        h = self._hist[self._hk]
-        h[0] = t
-        h[1:7] = self.x[0:6]
         self._hk = (self._hk + 1) % _HIST
 
     def _gps_step(self, gps) -> None:
         p = self.params
         t_meas = float(gps.time_usec) * 1e-6 - p["EK_GPS_DELAY"]
-        past = self._delayed(t_meas)
-        if past is None:
-            return
         n, e, _ = self._ned_of(gps.lat_deg, gps.lon_deg, gps.alt_msl_m)
-        v = np.asarray(gps.vel_ned, float)
-        pos_err = np.array([n - past[0], e - past[1]])
-        vel_err = v - past[3:6]
+        v = np.ascontiguousarray(gps.vel_ned, dtype=np.float64)
         eph = float(gps.eph_m)
         sp = max(p["EK_GPS_P_NSE"], min(eph, 1e4) / math.sqrt(2.0) if eph == eph else 0.0)
         sv = p["EK_GPS_V_NSE"]
-        before = self.x[0:6].copy()
-        used = K.gps_step(self.x, self.P, self._dx, pos_err, vel_err, sp * sp, sv * sv, p["EK_GATE"])
+        # innovations against the delayed state, the rows, and the history moved with the
+        # correction (so that a later fix is compared consistently), in one call
+        used = K.gps_fix(self.x, self.P, self._dx, self._hist, self._hk, t_meas, n, e, v, sp * sp,
+                         sv * sv, p["EK_GATE"], self._past)
+        if used < 0:  # the history does not reach back to the fix
+            return
+        self._out = None
         self.gps_used += used
         self.gps_rejected += 5 - used
-        # the stored history moves with the correction, so a later fix is compared consistently
-        self._hist[:, 1:7] += self.x[0:6] - before
 
     def _output(self, t_s: float) -> NavState:
         if not self._initialised:
             n = NavState()
             n.t_s = float(t_s)
             return n
-        o = np.empty(K.N_OUT)  # fresh each time: the NavState's vectors are views of it
-        K.outputs(self.x, self.P, self._gyro_prev, o)
-        (pn, pe, pd, vn, ve, vd, _, _, _, _, roll, pitch, yaw, w0, w1, _, wn, we, s_pos, s_wind, s_att,
-         side, ab_x, ab_n, ab_z) = o.tolist()
+        o = self._out
+        self._out = None
+        if o is None:  # no filter step since the last output (or a GPS fix after it)
+            if self._prm is None:
+                self._prm = self._prm_vector()
+            o = np.empty(K.N_OUT)  # fresh each time: the NavState's vectors are views of it
+            K.outputs(self.x, self.P, self._gyro_prev, self._u_pitot, self._prm, o)
+        v = o.tolist()
         lat0, lon0, alt0 = self._origin
         kn, ke = self._k_geo
-        p = self.params
-        u = self._u_pitot
-        if u > 0.0:
-            # the payload's air velocity: the estimated direction a_b = R^T (v - w), scaled to the
-            # pitot's reading of its x component; then the canopy's: minus the swing w x (0, 0, L)
-            if ab_x > 0.5 * ab_n > 0.0:
-                k = u / ab_x
-                ax, ay, az = u, side * k, ab_z * k
-            else:
-                ax, ay, az = u, 0.0, u * self._tan_alpha
-            arm = p["EK_ARM"]
-            ax -= w1 * arm
-            ay += w0 * arm
-            airspeed = math.sqrt(ax * ax + ay * ay + az * az)
-            uc = airspeed * (p["EK_UC_K0"] + p["EK_UC_K1"] * (airspeed - p["EK_UC_U0"]))
-        else:
-            airspeed = uc = 0.0
+        s_pos, s_att = v[19], v[21]
         n = _new(NavState)
         n.__dict__ = {
-            "t_s": float(t_s), "lat_deg": lat0 + math.degrees(pn / kn), "lon_deg": lon0 + math.degrees(pe / ke),
-            "alt_msl_m": alt0 - pd, "pos_ned_m": o[0:3], "vel_ned_m_s": o[3:6],
-            "quat": o[6:10], "roll": roll, "pitch": pitch, "yaw": yaw, "omega_p": o[13:16],
-            "airspeed_m_s": airspeed, "wind_ned_m_s": np.array((wn, we, 0.0)), "forward_speed_m_s": uc,
-            "alt_rate_m_s": -vd, "pos_sigma_m": s_pos, "wind_sigma_m_s": s_wind, "att_sigma_rad": s_att,
+            "t_s": float(t_s), "lat_deg": lat0 + math.degrees(v[0] / kn),
+            "lon_deg": lon0 + math.degrees(v[1] / ke), "alt_msl_m": alt0 - v[2], "pos_ned_m": o[0:3],
+            "vel_ned_m_s": o[3:6], "quat": o[6:10], "roll": v[10], "pitch": v[11], "yaw": v[12],
+            "omega_p": o[13:16], "airspeed_m_s": v[26], "wind_ned_m_s": o[16:19],
+            "forward_speed_m_s": v[27], "alt_rate_m_s": -v[5], "pos_sigma_m": s_pos,
+            "wind_sigma_m_s": v[20], "att_sigma_rad": s_att,
             "converged": (self._t_imu - self._t_init > 10.0 and s_att < self._att_ok and s_pos < 10.0),
         }
         return n
