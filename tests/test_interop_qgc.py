@@ -23,6 +23,7 @@ from pathlib import Path
 import pytest
 
 from ppg_sitl.sitl.mavlink.dialect import mavlink as M
+from ppg_sitl.sitl.mavlink.modes import PX4_AUTO_RTL, PX4_MAIN_AUTO, px4_custom_mode
 from ppg_sitl.testing.sitl_vehicle import free_udp_port
 from tests.interop_helpers import (
     HOME,
@@ -225,9 +226,16 @@ def test_qgc_connection_sequence_then_mission_and_rtl(tmp_path):
         out = check_loiter_end(api, last.seq, last.lat_deg, last.lon_deg, LOITER_R)
         print("mission loiter", out)
         # RTL (SAFE_RECOVERY): home, then the loiter at home (LOITER_RAD)
-        s_rtl = api.sim_s
+        s_cmd = api.sim_s
         ack = gcs.cmd(M.MAV_CMD_DO_SET_STANDARD_MODE, M.MAV_STANDARD_MODE_SAFE_RECOVERY)
         assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+        # the RTL's start in simulated time from the vehicle's own HEARTBEAT: at --speedup max the
+        # watcher's latest time may lag the vehicle by minutes of simulation on a loaded machine
+        # (the RTL circle was once judged before the RTL began: the mission loiter 300 m away)
+        rtl_mode = px4_custom_mode(PX4_MAIN_AUTO, PX4_AUTO_RTL)
+        got = api.wait("HEARTBEAT", 120, cond=lambda m: m.custom_mode == rtl_mode, since=s_cmd)
+        assert got is not None, "the vehicle never reported RTL"
+        s_rtl = got[0]
         circle = 2 * math.pi * loiter_rad / 8.0  # ~300 m to home, settle, then one turn
         assert api.wait_sim(s_rtl + 120.0 + circle, 600)
         st = api.states(s_rtl + 120.0, s_rtl + 120.0 + circle)

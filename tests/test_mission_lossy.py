@@ -33,8 +33,26 @@ N_ITEMS = 20
 #: MAVSDK gives up an item after 4 resends (its transfer's retries) and fails an upload whose
 #: final ACK is lost: measured here over 10 rounds of 20 items, uploads failed first time in
 #: 2/1/4 rounds and downloads in 0/1/1 at 10/20/30 % loss each way, so the client, as an app
-#: would, tries a failed transfer again
-UPLOAD_TRIES, DOWNLOAD_TRIES = 8, 10
+#: would, tries a failed transfer again, until a wall-clock budget per transfer is spent (a
+#: timeout, not a threshold: at 30 % loss on a loaded machine one try took 1-14 s and a round
+#: up to 36 s; the vehicle answered within 60 ms throughout, relay included, so the time is
+#: MAVSDK's fixed 0.5 s retry timer times the losses, not a slow vehicle)
+TRANSFER_BUDGET_S = 90.0
+TRY_TIMEOUT_S = 45.0  #: one MAVSDK call (it fails on its own after a few seconds)
+#: MAVSDK's TRANSFER_CANCELLED is the vehicle's MISSION_ACK OPERATION_CANCELLED, which it sends
+#: only when an upload made no progress for 5 s (its protocol timeout, PX4's figure): a client
+#: whose previous try timed out and whose new MISSION_COUNT was lost gets it
+TIMEOUT_KINDS = ("TIMEOUT", "TRANSFER_CANCELLED")
+
+
+def is_timeout(exc: BaseException) -> bool:
+    """MAVSDK's own timeout kinds, or our per-try limit (asyncio's TimeoutError)."""
+    return isinstance(exc, asyncio.TimeoutError) or any(k in str(exc) for k in TIMEOUT_KINDS)
+
+
+def child_timeout_s(rounds: int) -> float:
+    """The MAVSDK child's own limit: every transfer's budget, its last try and the start-up."""
+    return rounds * 2 * (TRANSFER_BUDGET_S + TRY_TIMEOUT_S) + 60.0
 
 
 def mission_items(n: int = N_ITEMS, salt: int = 0) -> list[dict]:
@@ -78,22 +96,34 @@ async def _mavsdk_client(port: int, rounds: int) -> dict:
             items = mission_items(salt=r + 1)
             res: dict = {"upload_errors": [], "download_errors": [], "sent": items}
             t0 = time.monotonic()
-            for _ in range(UPLOAD_TRIES):  # an app whose transfer failed tries again
+            res["upload_tries_s"], res["download_tries_s"] = [], []
+            while time.monotonic() - t0 < TRANSFER_BUDGET_S:  # an app retries a failed transfer
+                t1 = time.monotonic()
                 try:
-                    await asyncio.wait_for(mis.upload_mission([MissionItem(**it) for it in items]), 30)
+                    await asyncio.wait_for(mis.upload_mission([MissionItem(**it) for it in items]),
+                                           TRY_TIMEOUT_S)
                     res["upload"] = "ok"
                     break
                 except Exception as exc:  # noqa: BLE001 - recorded for the test to judge
                     res["upload_errors"].append(f"{type(exc).__name__}: {exc}")
+                    if not is_timeout(exc):
+                        break  # a refusal is not retried (the test fails on it)
+                finally:
+                    res["upload_tries_s"].append(round(time.monotonic() - t1, 2))
             res["upload_s"] = round(time.monotonic() - t0, 2)
             t0 = time.monotonic()
-            for _ in range(DOWNLOAD_TRIES):
+            while time.monotonic() - t0 < TRANSFER_BUDGET_S:
+                t1 = time.monotonic()
                 try:
-                    got = await asyncio.wait_for(mis.download_mission(), 30)
+                    got = await asyncio.wait_for(mis.download_mission(), TRY_TIMEOUT_S)
                     res["download"] = [{k: getattr(g, k) for k in items[0]} for g in got]
                     break
                 except Exception as exc:  # noqa: BLE001
                     res["download_errors"].append(f"{type(exc).__name__}: {exc}")
+                    if not is_timeout(exc):
+                        break
+                finally:
+                    res["download_tries_s"].append(round(time.monotonic() - t1, 2))
             res["download_s"] = round(time.monotonic() - t0, 2)
             out["rounds"].append(res)
         return out
@@ -103,7 +133,9 @@ async def _mavsdk_client(port: int, rounds: int) -> dict:
 
 
 if __name__ == "__main__":
-    asyncio.run(asyncio.wait_for(_mavsdk_client(int(sys.argv[1]), int(sys.argv[2])), 200))
+    n_rounds = int(sys.argv[2])
+    asyncio.run(asyncio.wait_for(_mavsdk_client(int(sys.argv[1]), n_rounds),
+                                 child_timeout_s(n_rounds)))
     sys.exit(0)
 
 
@@ -292,7 +324,7 @@ def test_mavsdk_uploads_and_downloads_through_a_lossy_link(lossy_vehicle, tmp_pa
     env = dict(os.environ, HOME=str(tmp_path))
     try:
         cp = subprocess.run([sys.executable, __file__, str(port), str(rounds)], capture_output=True,
-                            text=True, timeout=240, env=env, cwd=tmp_path)
+                            text=True, timeout=child_timeout_s(rounds) + 60, env=env, cwd=tmp_path)
         stdout, stderr = cp.stdout, cp.stderr
     except subprocess.TimeoutExpired as exc:
         stdout = exc.stdout.decode() if isinstance(exc.stdout, bytes) else (exc.stdout or "")
@@ -307,12 +339,12 @@ def test_mavsdk_uploads_and_downloads_through_a_lossy_link(lossy_vehicle, tmp_pa
         # a transfer may time out (MAVSDK ran out of retries on a lost datagram), never be refused:
         # before the fix the duplicate last item after a lost final ACK was answered DENIED
         for err in res["upload_errors"] + res["download_errors"]:
-            assert "TIMEOUT" in err, brief
+            assert err.startswith("TimeoutError") or any(k in err for k in TIMEOUT_KINDS), brief
         assert res.get("upload") == "ok", brief
         assert "download" in res, brief
         _assert_same(res["download"], res["sent"])
-    print("MAVSDK transfers that failed first (timeouts):",
-          [(len(r["upload_errors"]), len(r["download_errors"])) for r in rep["rounds"]])
+    print("MAVSDK tries per round (upload, download) and their seconds:",
+          [(r["upload_tries_s"], r["download_tries_s"]) for r in rep["rounds"]])
     _assert_same(_stored(v), rep["rounds"][-1]["sent"])
     assert relay.counts["up_dropped"] > 0 and relay.counts["down_dropped"] > 0
     assert v.alive()
