@@ -14,7 +14,7 @@ from ppg_sitl.analysis import openloop
 from ppg_sitl.analysis.linear import canopy_to_payload
 from ppg_sitl.analysis.trim import trim_glide
 from ppg_sitl.config.vehicle import load_vehicle
-from ppg_sitl.model.frames import C_bn
+from ppg_sitl.model.frames import C_bn, T_pc
 from ppg_sitl.model.integrate import rk4_step
 from ppg_sitl.model.model import Model
 from ppg_sitl.model.packing import G0, L_C, L_P
@@ -23,6 +23,16 @@ from ppg_sitl.model.payload import payload_acceleration, payload_kinematics
 OLD_COLUMNS = ("t thrust_N delta_left delta_right u_c v_c w_c p_c q_c r_c q_pc r_pc theta_pc psi_pc "
                "phi_c theta_c psi_c x_n y_e z_d phi_p theta_p psi_p acc_x_p acc_y_p acc_z_p "
                "gyro_x_p gyro_y_p gyro_z_p").split()
+
+
+def thrust_line_loads(X, thrust_N, offset_m, angle_deg) -> np.ndarray:
+    """Extra loads (see dynamics ``extra``) of a thrust line offset_m below the payload CG and
+    tilted up by angle_deg, beyond the paper's thrust along X_p through the CG."""
+    a = np.radians(angle_deg)
+    out = np.zeros(12)
+    out[6:9] = T_pc(X[8], X[9]) @ np.array([thrust_N * (np.cos(a) - 1.0), 0.0, -thrust_N * np.sin(a)])
+    out[10] = offset_m * thrust_N * np.cos(a)
+    return out
 
 
 def reference(model, duration_s, maneuver, output_rate_hz=50.0, alt_msl_m=1000.0):
@@ -49,7 +59,7 @@ def reference(model, duration_s, maneuver, output_rate_hz=50.0, alt_msl_m=1000.0
                 applied[j] = u[j] if tau <= 0 else applied[j] + (u[j] - applied[j]) * (1 - np.exp(-dt / tau))
             u = applied.copy()
         if ext.thrust_offset_m or ext.thrust_angle_deg:
-            extra = model.extra + openloop._thrust_line_loads(X, u[0], ext.thrust_offset_m,
+            extra = model.extra + thrust_line_loads(X, u[0], ext.thrust_offset_m,
                                                               ext.thrust_angle_deg)
         if i % every == 0:
             acc = payload_acceleration(X, u, env, model.P, extra, l_c, l_p)

@@ -20,7 +20,7 @@ from ppg_sitl.analysis.trim import trim_glide
 from ppg_sitl.model import dynamics9 as d9
 from ppg_sitl.model import loop
 from ppg_sitl.model.dynamics import N_STATE
-from ppg_sitl.model.frames import C_bn, T_pc
+from ppg_sitl.model.frames import C_bn
 from ppg_sitl.model.model import Model
 
 AMPLITUDE = 0.1   # brake deflection of the built-in manoeuvres
@@ -208,16 +208,6 @@ def _rows(rec, t, imu_rot, bias, nine, rows) -> None:
     if nine:
         rows[:, 29] = rec[:, 3 + d9.IPPC]
         rows[:, 30] = rec[:, 3 + d9.IPHPC]
-
-
-def _thrust_line_loads(X, thrust_N, offset_m, angle_deg) -> np.ndarray:
-    """Extra loads (see dynamics ``extra``) of a thrust line offset_m below the payload CG and
-    tilted up by angle_deg, beyond the paper's thrust along X_p through the CG."""
-    a = np.radians(angle_deg)
-    out = np.zeros(12)
-    out[6:9] = T_pc(X[8], X[9]) @ np.array([thrust_N * (np.cos(a) - 1.0), 0.0, -thrust_N * np.sin(a)])
-    out[10] = offset_m * thrust_N * np.cos(a)
-    return out
 
 
 def simulate_to_csv(path: str | Path, model: Model, duration_s: float, *args, **kwargs):
