@@ -263,3 +263,36 @@ def test_round_trip_synth_diagnose_overlay_run_diagnose(tmp_path):
     got_a = [cand["parameters"][f"acc_bias_{a}"]["value"] for a in "xyz"]
     np.testing.assert_allclose(got_g, want_g, atol=1.5e-3)  # (the closed-loop tlog replays less well)
     np.testing.assert_allclose(got_a, want_a, atol=0.03)
+
+
+_EVERY_EFFECT = {"k_roll": K_ROLL, "c_roll": C_ROLL, "brake_tau_s": BRAKE_TAU_S, "motor_tau_s": 0.4,
+                 "thrust_offset_m": 0.2, "thrust_angle_deg": 5.0}
+
+_STEPS = """
+import dataclasses, json, sys
+import numpy as np
+from ppg_sitl.config.vehicle import load_vehicle
+from ppg_sitl.sim.simulation import Simulation
+v = load_vehicle("default")
+sim = Simulation(v.replace(extensions=dataclasses.replace(v.extensions, **json.loads(sys.argv[1]))))
+sim.actuators.command(0.0, 0.6, 0.5)
+for _ in range(200):
+    sim.step()
+tr = sim.truth()
+print(json.dumps([*sim.state.tolist(), *tr.omega_p.tolist(), *tr.acc_ned.tolist(), tr.thrust_N]))
+"""
+
+
+def test_the_extended_step_is_the_same_without_jit():
+    """The 9-DOF stepper with lags and thrust line, compiled and under NUMBA_DISABLE_JIT=1."""
+    import json
+    import os
+
+    out = []
+    for jit in ("0", "1"):
+        r = subprocess.run([sys.executable, "-c", _STEPS, json.dumps(_EVERY_EFFECT)], capture_output=True,
+                           text=True, timeout=900, cwd=ROOT, env=dict(os.environ, NUMBA_DISABLE_JIT=jit))
+        assert r.returncode == 0, r.stderr
+        out.append(np.array(json.loads(r.stdout)))
+    assert len(out[0]) == 18 + 7
+    np.testing.assert_allclose(out[1], out[0], rtol=1e-9, atol=1e-9 * np.abs(out[0]).max())

@@ -18,6 +18,14 @@ once and then only checked for changes, a non-steady one (turbulence, gusts)
 is sampled in Python every step.  :meth:`Simulation.truth` is one compiled
 call, :func:`~ppg_sitl.sim.kernel.truth_vector`, sliced into the record.
 
+A vehicle overlay's ``extensions`` (``ppg-sitl diagnose`` writes them) are flown here as in
+``ppg-sitl simulate``: the brake lag after the servo slew and the thrust line in the compiled
+step (:mod:`ppg_sitl.sim.kernel`), the motor lag added to the spool time constant, a
+relative-roll joint (``k_roll`` > 0) as the 18-entry 9-DOF state of
+:mod:`ppg_sitl.model.dynamics9`, the IMU biases and misalignment in the sensor model
+(:func:`mount_imu`), the steady wind and the turbulence as the default wind field
+(:func:`apply_overlay_wind`).
+
 Status: ``flying``, ``landed`` (touchdown recorded in :attr:`touchdown`) or
 ``failed`` (left the model's domain; :attr:`status_text` says why).  After
 landing or failure the state is frozen and time goes on.
