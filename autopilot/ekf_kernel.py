@@ -87,6 +87,36 @@ def rotvec_quat(r):
 
 
 @_jit
+def _mv(A, v):
+    """A v for a 3 x 3 A (written out: a BLAS call costs more than the product)."""
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = A[i, 0] * v[0] + A[i, 1] * v[1] + A[i, 2] * v[2]
+    return out
+
+
+@_jit
+def _mtv(A, v):
+    """A^T v for a 3 x 3 A."""
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = A[0, i] * v[0] + A[1, i] * v[1] + A[2, i] * v[2]
+    return out
+
+
+@_jit
+def _mt_skew(A, a):
+    """A^T skew(a) for a 3 x 3 A: row i is (column i of A) x a."""
+    out = np.empty((3, 3))
+    for i in range(3):
+        r0, r1, r2 = A[0, i], A[1, i], A[2, i]
+        out[i, 0] = r1 * a[2] - r2 * a[1]
+        out[i, 1] = r2 * a[0] - r0 * a[2]
+        out[i, 2] = r0 * a[1] - r1 * a[0]
+    return out
+
+
+@_jit
 def _f_rows(P, dt, Mv, Mt, out):
     """out = F P for F = I + A dt (see predict); explicit loops (14 x 14 is too small for BLAS)."""
     n = P.shape[0]
@@ -121,7 +151,7 @@ def predict(x, P, gyro, accel, gyro_prev, accel_prev, dt, q_acc, q_gyr, q_bg, q_
     n = math.sqrt(qn[0] ** 2 + qn[1] ** 2 + qn[2] ** 2 + qn[3] ** 2)
     qn = qn / n
     R1 = dcm(qn)
-    f_n = 0.5 * (R0 @ f_b + R1 @ f_b)
+    f_n = 0.5 * (_mv(R0, f_b) + _mv(R1, f_b))
     a = f_n.copy()
     a[2] += G
     x[IP:IP + 3] += x[IV:IV + 3] * dt + 0.5 * a * dt * dt
@@ -234,8 +264,8 @@ def air_rows(x, P, dx, u_pitot, r_pitot, r_side, side_ref, gate):
     a_n[0] -= x[IW]
     a_n[1] -= x[IW + 1]
     Rt = R.T
-    a_b = Rt @ a_n
-    J_th = Rt @ skew(a_n)
+    a_b = _mtv(R, a_n)
+    J_th = _mt_skew(R, a_n)
     used = 0
     for axis in range(2):
         h = np.zeros(N_ERR)
@@ -254,9 +284,8 @@ def air_rows(x, P, dx, u_pitot, r_pitot, r_side, side_ref, gate):
 def mag_rows(x, P, dx, m_unit_b, m_ref_n, r_mag, gate):
     """Magnetometer direction: h = R^T m_n (unit vectors), three scalar rows."""
     R = dcm(x[IQ:IQ + 4])
-    Rt = R.T
-    pred = Rt @ m_ref_n
-    J = Rt @ skew(m_ref_n)
+    pred = _mtv(R, m_ref_n)
+    J = _mt_skew(R, m_ref_n)
     used = 0
     for i in range(3):
         h = np.zeros(N_ERR)
