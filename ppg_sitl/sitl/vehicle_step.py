@@ -91,28 +91,39 @@ class VehicleStep:
     def step(self) -> None:
         """One process step: command, physics, sensors, telemetry, protocol timers."""
         p = self.p
-        if not p.sensing.started:
+        sensing = p.sensing
+        if not sensing.started:
             self.start()
+        k = p.k
         if not self.failed:
-            cmd = self.choose_command()
+            # between the autopilot's calls its latest command holds (the fast path of
+            # choose_command, without the call)
+            every = self.ctrl_every
+            if every and k % every and self.ap_cmd is not None and p.autopilot is not None:
+                cmd = self.ap_cmd
+            else:
+                cmd = self.choose_command()
             if cmd is not self.applied_command:
                 try:
                     p.sim.actuators.command(cmd.brake_left, cmd.brake_right, cmd.throttle)
                     self.applied_command = cmd
                 except ValueError:
                     p.counts["rejected_inputs"] += 1
-            p.sim.step()
+            sim = p.sim
+            sim.step()
             p._truth = None
-            self._check_status()
-        p.k += 1
-        p.t = p.k * p.dt
+            if sim.status != self._last_status:
+                self._check_status()
+        p.k = k = k + 1
+        p.t = t = k * p.dt
         if not self.failed:  # a stopped vehicle has no state to sense or log; it still talks
-            p.sensing.tick(p.k, p.truth, self.imu_wanted)
+            if k % sensing.gps_every == 0 or k % sensing.imu_every == 0:
+                sensing.tick(k, p.truth, self.imu_wanted)
             if p.logs.truth_logging:
                 p.logs.truth(p.truth())
-        if p.t + 1e-9 >= p.streams._earliest:
+        if t + 1e-9 >= p.streams._earliest:
             self.telemetry()
-        if p.k & 3 == 0:
+        if k & 3 == 0:
             self.services()
 
     def _check_status(self) -> None:
