@@ -40,7 +40,8 @@ from autopilot.mission import Target
 TWO_PI = 2.0 * math.pi
 MIN_FLYING_AIRSPEED = 3.0  #: below this (on the ground, a bad estimate) use CRUISE_SPD, no wind warning
 XT_INTERCEPT_RAD = math.radians(45.0)  #: steepest approach to a track from far off it
-LOITER_LAG_S = 1.1  #: s: the heading loop's lag behind a steadily turning reference
+LOITER_LAG_S = 0.5  #: s: the heading loop's lag behind a steadily turning reference (in-process
+#: 60 m loiters, worst point calm / 4 m/s wind: 1.1 s 3.5 / 14 %, 0.7 s 3.9 / 10 %, 0.5 s 4.1 / 7.6 %)
 LOITER_KI = 0.05  #: 1/s: the radial-error integral builds up in ~20 s
 AIRSPEED_TAU_S = 5.0  #: s: low-pass of the airspeed in the loiter's feed-forward
 LOITER_CAPTURE_S = 2.5  #: s: the turn onto a circle begins this long before the tangent point

@@ -19,8 +19,6 @@ import threading
 import time
 from pathlib import Path
 
-import pytest
-
 os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil  # noqa: E402
@@ -198,13 +196,9 @@ def check_loiter_end(w: Watcher, last_seq: int, lat: float, lon: float, radius: 
 
 
 def loiter_verdict(*outs: dict) -> None:
-    """Fail nothing more, but mark the test xfail when a circle was not held within 10 %.
-
-    The protocol checks before this are strict.  Holding every point of the circle within 10 %
-    of its radius (6 m on 60 m, from half a turn after arrival) is an issue-8 target the bundled
-    autopilot does not meet yet (measured: mean radius within 5 %, worst point 16-28 % off);
-    it is reported here with the figures, not hidden, until the guidance meets it.
-    """
+    """Every circle held within 10 % of its radius at every point (issue 8), judged after all
+    circles so that the figures of each are in the message."""
+    for o in outs:  # the figures in the captured output (pytest -rA shows them)
+        print(f"loiter r={o['radius']:.0f} m: mean {o['mean']:.1f}, min {o['min']:.1f}, max {o['max']:.1f} m")
     missed = [o for o in outs if not o["held"]]
-    if missed:
-        pytest.xfail(f"loiter radius not held within 10 % yet (issue 8): {missed}")
+    assert not missed, f"loiter radius not held within 10 %: {missed}"
