@@ -66,9 +66,11 @@ def replay(samples, rate: float):
     est = Estimator(None, origin=None)
     ctl = Controller(Gains.default())
     sp = None
-    t_est, t_ctl = [], []
+    t_est, t_ctl, t_cpu = [], [], []
     clock = time.perf_counter
+    tcpu = time.thread_time
     for t, imu, gps in samples:
+        c0 = tcpu()
         t0 = clock()
         nav = est.update(t, imu, gps)
         t1 = clock()
@@ -77,8 +79,10 @@ def replay(samples, rate: float):
                 sp = Setpoint(nav.alt_msl_m, 8.0, wrap_pi(nav.yaw + math.pi / 2))
             ctl.update(1.0 / rate, nav, sp)
         t2 = clock()
+        t_cpu.append(tcpu() - c0)
         t_est.append(t1 - t0)
         t_ctl.append(t2 - t1)
+    replay.cpu_us = np.array(t_cpu) * 1e6  # the thread's CPU time per update pair
     return np.array(t_est) * 1e6, np.array(t_ctl) * 1e6
 
 
@@ -97,7 +101,10 @@ def main() -> int:
     args = ap.parse_args()
     samples = record(args.seconds, args.rate)
     replay(samples[:200], args.rate)  # warm-up (kernels loaded, caches)
-    runs = [replay(samples, args.rate) for _ in range(args.repeat)]
+    runs, cpus = [], []
+    for _ in range(args.repeat):
+        runs.append(replay(samples, args.rate))
+        cpus.append(replay.cpu_us)
     te, tc = runs[0]
     tot = te + tc
     # per-sample best of the repeats: what an update costs when the core is not taken away
@@ -112,6 +119,9 @@ def main() -> int:
     print(f"  estimator + controller: mean {tot.mean():.1f} us, median {np.median(tot):.1f} us, "
           f"p99 {np.percentile(tot, 99):.1f} us   (target <= 30 us mean)")
     print(f"  estimator: mean {te.mean():.1f} us; controller: mean {tc.mean():.1f} us")
+    cpu = np.min(cpus, axis=0)
+    print(f"  thread CPU time (best of {args.repeat}): mean {cpu.mean():.1f} us, median {np.median(cpu):.1f} us "
+          f"(not counting the time the core was taken away)")
     print(f"  per-sample best of {args.repeat} replays: mean {best.mean():.1f} us, median {np.median(best):.1f} us")
     ref = python_reference_us()
     print(f"  python reference loop (sum(range(30))): {ref:.2f} us (~0.6 us on an idle 3 GHz core)")

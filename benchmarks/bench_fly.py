@@ -10,7 +10,9 @@ Prints, for the same simulated time:
     max`` with the autopilot (no client), each for the flight's simulated time (their own
     "stopped at t=... in ... s wall" figures: loop only, start-up excluded);
   * the autopilot's ``update`` in AUTO on the survey, in process: mean / p99 microseconds at
-    its control rate (target <= 30 us mean).
+    its control rate (target <= 30 us mean), on the wall clock and in the thread's CPU time (on
+    a loaded machine the wall-clock mean is mostly the calls that lost the core: the CPU-time
+    mean is the cost of the update itself).
 Not a test: no pass/fail; targets are printed beside the figures.
 """
 
@@ -52,8 +54,9 @@ def run_peer(sim_s: float, autopilot: bool) -> float:
     return float(m.group(2))
 
 
-def autopilot_update_us(mission: Path, sim_s: float) -> tuple[float, float, int] | None:
-    """Mean and p99 of the autopilot's update() (us) in AUTO on ``mission``, in process."""
+def autopilot_update_us(mission: Path, sim_s: float) -> tuple[float, float, int, float, float] | None:
+    """Mean and p99 of the autopilot's update() (us) in AUTO on ``mission``, in process, the number
+    of calls, and the mean and median of its thread CPU time (us)."""
     try:
         import autopilot  # noqa: F401
     except ImportError:
@@ -77,22 +80,28 @@ def autopilot_update_us(mission: Path, sim_s: float) -> tuple[float, float, int]
     if auto is not None:
         p.modes.request(auto)
     times: list[float] = []
+    cpu: list[float] = []
     inner = ap.update
     perf = time.perf_counter
+    tcpu = time.thread_time
 
     def timed(*a):
+        c0 = tcpu()
         t0 = perf()
         r = inner(*a)
         times.append(perf() - t0)
+        cpu.append(tcpu() - c0)
         return r
 
     ap.update = timed
     p.run()
     if not times:
         return None
-    times = times[50:] or times  # the first calls load the compiled kernels
+    times = times[50:] or times  # the first calls (the estimator's start)
+    cpu = cpu[50:] or cpu
     times.sort()
-    return statistics.fmean(times) * 1e6, times[int(0.99 * (len(times) - 1))] * 1e6, len(times)
+    return (statistics.fmean(times) * 1e6, times[int(0.99 * (len(times) - 1))] * 1e6, len(times),
+            statistics.fmean(cpu) * 1e6, statistics.median(cpu) * 1e6)
 
 
 def main(argv=None) -> int:
@@ -144,9 +153,11 @@ def main(argv=None) -> int:
     if u is None:
         print("  autopilot update: no bundled autopilot")
     elif u:
-        mean, p99, n = u
-        print(f"  autopilot update in AUTO: mean {mean:.1f} us, p99 {p99:.1f} us over {n} calls "
-              f"(target <= 30 us mean -> {'met' if mean <= 30 else 'NOT met'})")
+        mean, p99, n, cpu_mean, cpu_median = u
+        print(f"  autopilot update in AUTO: wall mean {mean:.1f} us, p99 {p99:.1f} us over {n} calls; "
+              f"CPU time mean {cpu_mean:.1f} us, median {cpu_median:.1f} us "
+              f"(target <= 30 us mean -> wall {'met' if mean <= 30 else 'NOT met'}, "
+              f"CPU {'met' if cpu_mean <= 30 else 'NOT met'})")
     print(f"  load after: {loadavg()}")
     return 0
 
