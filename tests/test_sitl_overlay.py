@@ -21,6 +21,7 @@ import yaml
 from ppg_sitl.analysis import openloop
 from ppg_sitl.config.vehicle import load_vehicle
 from ppg_sitl.ident.tlog import read_tlog
+from ppg_sitl.model import packing as pk
 from ppg_sitl.model.frames import C_bn
 from ppg_sitl.model.model import Model
 from tests.sitl_step_inputs import STEP_T_S
@@ -188,10 +189,21 @@ def test_thrust_line_and_motor_lag_change_the_powered_flight(tmp_path):
     (l0, tr0), (l1, tr1) = fly("nominal"), fly("thrust")
     i0 = np.searchsorted(tr0["t"], 0.5)
     assert tr1["thrust_N"][i0] < 0.8 * tr0["thrust_N"][i0]  # spool tau 0.5 s longer
-    # the same thrust pitches the payload differently: mean pitch after 5 s differs by > 0.5 deg
+    # the thrust line 0.3 m below the payload CG pitches the payload nose-up against its pendulum
+    # stiffness: d theta_pc = offset F cos(angle) / (m_p g l_p + k_m) once settled (the up-tilted
+    # part acts along the line through the joint: no moment there)
+    ext = load_vehicle(_overlay(tmp_path, "thrust")).extensions
+    P = Model.load("default").P
+    late = tr1["t"] > 5.0
+    F = tr1["thrust_N"][late].mean()
+    want = ext.thrust_offset_m * F * math.cos(math.radians(ext.thrust_angle_deg)) / (
+        P[pk.M_P] * P[pk.GRAV] * P[pk.L_P] + P[pk.K_M])
+    got = tr1["theta_pc"][late].mean() - tr0["theta_pc"][tr0["t"] > 5.0].mean()
+    assert got == pytest.approx(want, rel=0.15)
+    # which the tlog's ATTITUDE shows as a nose-up payload pitch
     p0 = np.nanmean(l0.channels["pitch"][l0.t > 5.0])
     p1 = np.nanmean(l1.channels["pitch"][l1.t > 5.0])
-    assert abs(p1 - p0) > math.radians(0.5)
+    assert p1 - p0 > 0.5 * want
 
 
 def test_turbulence_shakes_the_vehicle(runs):
@@ -202,7 +214,7 @@ def test_turbulence_shakes_the_vehicle(runs):
     tr0, tr1 = runs["nominal"][1], runs["turb"][1]
     v0 = tr0["airspeed_m_s"][tr0["t"] < STEP_T_S]
     v1 = tr1["airspeed_m_s"][tr1["t"] < STEP_T_S]
-    assert v1.std() > 0.1 > 10.0 * v0.std()
+    assert v1.std() > 0.2 * 1.0 > 20.0 * v0.std()  # (sigma 1 m/s; the canopy goes with part of a gust)
 
 
 def test_payload_mass_reaches_the_run(runs):
@@ -215,7 +227,6 @@ def test_payload_mass_reaches_the_run(runs):
 
 def test_vehicle_parameter_overlays_reach_the_simulation(tmp_path):
     from ppg_sitl.ident.overlay import write_overlay
-    from ppg_sitl.model import packing as pk
     from ppg_sitl.sim.simulation import Simulation
 
     base = load_vehicle("default")
