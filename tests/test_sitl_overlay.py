@@ -307,3 +307,20 @@ def test_the_extended_step_is_the_same_without_jit():
         out.append(np.array(json.loads(r.stdout)))
     assert len(out[0]) == 18 + 7
     np.testing.assert_allclose(out[1], out[0], rtol=1e-9, atol=1e-9 * np.abs(out[0]).max())
+
+
+def test_overlay_turbulence_length_gives_isotropic_dryden_with_that_scale():
+    """extensions.turbulence_length_m: all three Dryden filters on that length, intensity sigma on
+    every axis (no height law); u's autocorrelation is exp(-V tau / L)."""
+    from ppg_sitl.sim.atmosphere import WindField
+
+    sigma, L, V, dt = 1.0, 30.0, 10.0, 0.05
+    wf = WindField(turbulence_sigma_m_s=sigma, seed=7)
+    wf.turbulence_length_m = L
+    n = 40000
+    w = np.array([wf.sample(i * dt, dt, 20.0, V)[0] for i in range(n)])
+    np.testing.assert_allclose(w.std(axis=0), sigma, rtol=0.15)
+    u = w[:, 0] - w[:, 0].mean()
+    k = int(round(L / V / dt))
+    r = float(np.mean(u[:-k] * u[k:]) / np.mean(u * u))
+    assert r == pytest.approx(math.exp(-1.0), abs=0.08)
