@@ -389,16 +389,6 @@ ERRORS = re.compile(r"ppg_sitl\S*: (message \S+ raised|command \d+ failed|encodi
                     r"|gps sample failed)|^Traceback|^\w*Error: ")
 
 
-def settle(v: Vehicle, quiet_s: float = 3.0, most_s: float = 120.0) -> None:
-    """Pump until no COMMAND_ACK came for ``quiet_s`` (the vehicle has worked through its queue)."""
-    t0 = last = time.monotonic()
-    while time.monotonic() - t0 < most_s and v.proc.poll() is None:
-        if any(m.get_type() == "COMMAND_ACK" for m in v.pump(0.25)):
-            last = time.monotonic()
-        if time.monotonic() - last > quiet_s:
-            return
-
-
 def signed_phase(v: Vehicle, rnd: random.Random, cmds: list, n: int = 600) -> dict:
     """Signing on (SETUP_SIGNING with a random key), a share of the fuzz again, signed: replies now
     go through pymavlink's signing packer (not fastpack); an unsigned request is ignored; then
@@ -422,12 +412,11 @@ def signed_phase(v: Vehicle, rnd: random.Random, cmds: list, n: int = 600) -> di
         if i % CHUNK == CHUNK - 1:
             k = v.marker()
             late += k > 1 and not v.wait_marker(k - 1)
-    late += not v.wait_marker(v.marker())
-    out["signed_markers_late"] = late
     unsigned = new_codec(255, 190)  # no key: must be ignored
     v.send_raw(M.MAVLink_command_long_message(SYSID, 1, M.MAV_CMD_GET_MESSAGE_INTERVAL, 0, 4242,
                                               0, 0, 0, 0, 0, 0).pack(unsigned))
-    settle(v)
+    late += not v.wait_marker(v.marker())  # (signed) everything before it has been handled
+    out["signed_markers_late"] = late
     got = v.received[start:]
     addressed: dict[int, int] = {}
     for m in msgs:
@@ -491,9 +480,7 @@ def run_fuzz(log_path, seed: int, variants: int, raw_variants: int, extra_args: 
         t0 = time.monotonic()
         report.update(v.send_paced([data for _, data in frames]))
         report["sent"] = len(frames)
-        report["send_s"] = round(time.monotonic() - t0, 1)
-        settle(v)  # late ACKs arrive
-        report["settle_s"] = round(time.monotonic() - t0, 1)
+        report["send_s"] = round(time.monotonic() - t0, 1)  # (the last marker ACKed: all handled)
         assert v.proc.poll() is None, "the vehicle exited during the fuzz:\n" + v.stop()[-4000:]
         acks: dict[int, int] = {}
         for m in v.received:
@@ -506,7 +493,7 @@ def run_fuzz(log_path, seed: int, variants: int, raw_variants: int, extra_args: 
         # physics rate, one message at a time): defaults again, so that this client keeps up
         for mid in sorted(DEFAULT_RATES_HZ):
             v.conn.mav.command_long_send(SYSID, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, 0, 0, 0, 0, 0, 0)
-        settle(v)
+        v.wait_marker(v.marker())
         # the vehicle still serves everything
         hb = v.wait("HEARTBEAT", 30.0)
         report["heartbeat"] = hb is not None
@@ -536,7 +523,7 @@ def check(report: dict) -> None:
     assert report["nonfinite"] == [], report["nonfinite"]
     assert report["bad_data"] == 0, report
     assert report["unanswered"] == {}, {k: report.get(k) for k in (
-        "unanswered", "socket_drops", "markers", "markers_late", "send_s", "settle_s")}
+        "unanswered", "socket_drops", "markers", "markers_late", "send_s")}
     assert report["params_answered"], report
     # DO_FENCE_ENABLE p1 = 0 is a legitimate FENCE_ENABLE = 0 (its default); nothing else may move
     assert set(report["params_changed"]) <= {"FENCE_ENABLE"}, report["params_changed"]
