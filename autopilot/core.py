@@ -722,7 +722,7 @@ class Autopilot:
             u = u if self.values["SPD_MIN"] <= u <= self.values["SPD_MAX"] else self.guidance.speed_sp()
             self._hold_sp = Setpoint(float(nav.alt_msl_m), u, float(nav.yaw))
             if not self._held:
-                self._event("Holding level at trim until the navigation estimate converges",
+                self._event("Holding level at trim until the estimate converges",
                             M.MAV_SEVERITY_INFO)
             self._held = True
         sp = self._hold_sp

@@ -368,7 +368,7 @@ def test_armed_start_holds_level_until_the_estimate_converges_then_loiters():
     assert rig.ap.armed and rig.cmd.throttle == 0.5 and sp.throttle_enabled
     assert sp.alt_msl_m == pytest.approx(alt0) and rig.plant.alt == pytest.approx(alt0, abs=0.5)
     assert rig.ap.target is None and rig.ap.frame is None
-    assert "Holding level at trim until the navigation estimate converges" in rig.proc.texts()
+    assert "Holding level at trim until the estimate converges" in rig.proc.texts()
     # AUTO is accepted meanwhile (as a GCS sends it at once); the mission starts at convergence
     rig.upload([(M.MAV_CMD_NAV_WAYPOINT, 0, 0, 0, 0, 0, 0), (M.MAV_CMD_NAV_WAYPOINT, 500, 0, 150, 0, 0, 0)])
     assert rig.ap.set_mode(AUTO)
