@@ -264,24 +264,35 @@ def _assert_same(got: list[dict], sent: list[dict]):
         assert same_item(g, s), (g, s)
 
 
+@pytest.fixture(scope="module")
+def _shared_vehicle():
+    """One vehicle for the module (a start-up costs 5-20 s): its API link goes through a relay
+    whose loss and seed each test sets; the client side is always the same port."""
+    client_port = free_udp_port()
+    relay = LossyRelay(("127.0.0.1", client_port), 0.0, 0.0).start()
+    v = SitlVehicle("--api-port", str(relay.vehicle_port), "--start-agl", "3000", "--speedup", "1",
+                    sim="fake")
+    try:
+        assert v.wait_heartbeat(120), v.stop()
+        yield v, relay, client_port
+    finally:
+        v.stop()
+        relay.close()
+
+
 @pytest.fixture
-def lossy_vehicle():
-    """(vehicle, relay factory): the vehicle's API link goes through a relay made per test."""
-    made = []
+def lossy_vehicle(_shared_vehicle):
+    """make(loss, seed) -> (vehicle, relay, client port): the relay now drops ``loss`` each way
+    (seeded; counts from zero); the vehicle must be alive afterwards."""
+    v, relay, client_port = _shared_vehicle
 
     def make(loss: float, seed: int):
-        client_port = free_udp_port()
-        relay = LossyRelay(("127.0.0.1", client_port), loss, loss, seed=seed).start()
-        v = SitlVehicle("--api-port", str(relay.vehicle_port), "--start-agl", "3000", "--speedup", "1",
-                        sim="fake")
-        made.append((v, relay))
-        assert v.wait_heartbeat(60), v.stop()
+        assert v.alive()
+        relay.set_loss(loss, loss, seed)
         return v, relay, client_port
 
     yield make
-    for v, relay in made:
-        v.stop()
-        relay.close()
+    relay.set_loss(0.0, 0.0)
 
 
 @pytest.mark.slow  # a vehicle subprocess; ~30 s each

@@ -28,17 +28,22 @@ from collections.abc import Callable
 class LossyRelay:
     def __init__(self, client_addr: tuple[str, int], loss_up: float = 0.2, loss_down: float = 0.2,
                  seed: int = 0, drop: Callable[[str, bytes], bool] | None = None):
-        for p in (loss_up, loss_down):
-            if not 0.0 <= p < 1.0:
-                raise ValueError(f"a loss probability must be in [0, 1): {p}")
         self.client_addr = client_addr
-        self.loss_up, self.loss_down = float(loss_up), float(loss_down)
-        self._rnd_up, self._rnd_down = random.Random(seed * 2 + 1), random.Random(seed * 2 + 2)
+        self.set_loss(loss_up, loss_down, seed)
         #: optional drop(direction, data) -> bool, asked after the random draw said "keep"
         self.drop = drop
         self.vehicle_sock = self._bind()
         self.client_sock = self._bind()
         self.vehicle_addr: tuple[str, int] | None = None
+
+    def set_loss(self, loss_up: float, loss_down: float, seed: int = 0) -> None:
+        """New loss probabilities and seed, and ``counts`` from zero (also while running: one
+        vehicle serves several link tests)."""
+        for p in (loss_up, loss_down):
+            if not 0.0 <= p < 1.0:
+                raise ValueError(f"a loss probability must be in [0, 1): {p}")
+        self._rnd_up, self._rnd_down = random.Random(seed * 2 + 1), random.Random(seed * 2 + 2)
+        self.loss_up, self.loss_down = float(loss_up), float(loss_down)
         self.counts = {"up": 0, "up_dropped": 0, "down": 0, "down_dropped": 0}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="lossy-relay", daemon=True)
