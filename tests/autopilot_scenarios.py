@@ -122,3 +122,75 @@ def fly_paper_scenario(gain_params=None, wind_m_s=0.0, turbulence=0.0, seed=1, e
         if len(a) > 1000 else float("nan"),
     }
     return metrics, a
+
+
+def fly_loiter_scenario(gain_params=None, wind_m_s=0.0, turbulence=0.0, seed=1, wind_from_deg=270.0,
+                        radius_m=60.0, after_s=100.0, legs=((300.0, 0.0), (300.0, 300.0)),
+                        centre=(0.0, 300.0)):
+    """The interop tests' mission on the Simulation: waypoints (tracks from the previous one, the
+    turn begun 60 m before each), then a clockwise loiter; guidance at GUIDANCE_RATE_HZ on the
+    estimate with the wind low-passed as the autopilot does (GUIDANCE_WIND_TAU_S), the loops at
+    the control rate.  Returns (t_reached: when the circle was reached (within 25 % of the radius,
+    as the mission runner says), rows of (t, truth north, east, distance from the centre m, yaw
+    deg, yaw-rate deg/s, roll deg, leg index))."""
+    from autopilot.core import GUIDANCE_RATE_HZ, GUIDANCE_WIND_TAU_S
+    from autopilot.guidance import Guidance
+    from autopilot.mission import Target
+
+    sim = make_sim(wind_m_s, turbulence, seed, start_agl_m=150.0, wind_from_deg=wind_from_deg)
+    est = Estimator(None, origin=sim.home[:3])
+    ctl = Controller(Gains.from_params(gain_params or {}))
+    gd = Guidance()
+    every = int(round(1.0 / (CONTROL_RATE_HZ * sim.dt)))
+    alt = sim.home[2] + 150.0
+    gps = sp = wind_f = t_wind = prev = t_reached = None
+    k, t_next, leg = 0, 0.0, 0
+    rows = []
+    while sim.status == "flying" and (t_reached is None or sim.t <= t_reached + after_s):
+        tr = sim.truth()
+        g = sim.sensors.gps(tr)
+        if g is not None:
+            gps = g
+        if k % every == 0:
+            nav = est.update(sim.t, sim.sensors.imu(tr), gps)
+            if nav.converged and sim.t >= t_next:
+                t_next = sim.t + 1.0 / GUIDANCE_RATE_HZ - 1e-6
+                w = nav.wind_ned_m_s
+                if wind_f is None:
+                    wind_f = w.copy()
+                else:
+                    wind_f = wind_f + (sim.t - t_wind) / (GUIDANCE_WIND_TAU_S + sim.t - t_wind) * (w - wind_f)
+                t_wind = sim.t
+                pos = (float(nav.pos_ned_m[0]), float(nav.pos_ned_m[1]))
+                prev = pos if prev is None else prev
+                if leg < len(legs) and math.hypot(pos[0] - legs[leg][0], pos[1] - legs[leg][1]) < 60.0:
+                    prev, leg = legs[leg], leg + 1
+                if leg < len(legs):
+                    tg = Target("waypoint", legs[leg][0], legs[leg][1], alt, prev, 0.0, 1, 30.0)
+                else:
+                    tg = Target("loiter", centre[0], centre[1], alt, None, radius_m, 1, 30.0)
+                    d = math.hypot(pos[0] - centre[0], pos[1] - centre[1])
+                    if t_reached is None and abs(d - radius_m) <= 0.25 * radius_m:
+                        t_reached = sim.t
+                raw, nav.wind_ned_m_s = nav.wind_ned_m_s, wind_f
+                sp = gd.update(nav, tg, pos)
+                nav.wind_ned_m_s = raw
+            if sp is not None:
+                cmd = ctl.update(1.0 / CONTROL_RATE_HZ, nav, sp)
+                sim.actuators.command(cmd.brake_left, cmd.brake_right, cmd.throttle)
+                n, e = float(tr.pos_ned[0]), float(tr.pos_ned[1])
+                rows.append((sim.t, n, e, math.hypot(n - centre[0], e - centre[1]),
+                             math.degrees(tr.euler_p[2]), math.degrees(float(tr.omega_p[2])),
+                             math.degrees(tr.euler_p[0]), leg))
+        sim.step()
+        k += 1
+    return t_reached, np.array(rows)
+
+
+def circle_figures(t_reached, rows, radius_m=60.0, settle_s=25.0, turns=1.0, speed_m_s=8.0):
+    """(mean, min, max) distance from the centre over ``turns`` circles at ~speed_m_s from
+    ``settle_s`` after the circle was reached (as tests/interop_helpers.check_loiter_end)."""
+    span = turns * 2.0 * math.pi * radius_m / speed_m_s
+    m = (rows[:, 0] >= t_reached + settle_s) & (rows[:, 0] <= t_reached + settle_s + span)
+    d = rows[m, 3]
+    return float(d.mean()), float(d.min()), float(d.max())

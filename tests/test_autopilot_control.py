@@ -9,6 +9,14 @@ the end of the 45 s run).  Measured (seeds 1, 2): heading within 0.71 / 0.28 deg
 run is the same to the last digit (the loops fly through the air: heading, air-relative u_c,
 barometric altitude; the vehicle starts in the air mass).  With 3 m/s + moderate turbulence the
 bounds are reported and checked with a margin (below).
+
+Heading step: the 90 deg turn runs at most ~8 deg past the new heading (22.8 deg with the
+linear model's turn-rate feed-forward, AP_HDG_RFF 0.98; now 0.84 from the steady-turn trims).
+
+Loiter (fly_loiter_scenario: the interop tests' mission, 60 m circle): every point of the turn
+after 25 s within 10 % of the radius; measured calm seeds 1-3: worst 3.5 / 2.5 / 4.1 %; 4 m/s of
+steady wind: 7.6 / 11.6 / 6.8 % (checked within 15 %); 4 m/s + moderate turbulence: 25-31 %
+(not checked: gusts of ~1.5 m/s RMS against 8.4 m/s of airspeed).
 """
 
 from __future__ import annotations
@@ -22,7 +30,12 @@ from autopilot.gains import Gains
 from autopilot.nav import NavState
 from ppg_sitl.analysis.trim import trim_forward_speed
 from ppg_sitl.model.model import Model
-from tests.autopilot_scenarios import MODERATE_SIGMA_W, fly_paper_scenario
+from tests.autopilot_scenarios import (
+    MODERATE_SIGMA_W,
+    circle_figures,
+    fly_loiter_scenario,
+    fly_paper_scenario,
+)
 
 
 def _nav(**kw) -> NavState:
@@ -55,6 +68,38 @@ def test_paper_scenario_calm_heading_and_speed_targets(calm_run):
     m, rows = calm_run
     assert m["max_heading_error_after_30s_deg"] <= 2.0
     assert m["max_speed_error_after_30s_m_s"] <= 0.2
+
+
+@pytest.mark.slow
+def test_paper_scenario_heading_step_overshoot(calm_run):
+    m, rows = calm_run
+    overshoot = float(rows[:, 2].max())  # heading error (deg) past the new heading, turning +90
+    print("overshoot", overshoot)
+    assert overshoot <= 12.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2])
+def test_loiter_held_within_ten_percent_calm(seed):
+    r = 60.0
+    t_reached, rows = fly_loiter_scenario(seed=seed, radius_m=r, after_s=25.0 + 2 * 2 * math.pi * r / 8.0)
+    assert t_reached is not None
+    mean, lo, hi = circle_figures(t_reached, rows, r, turns=2.0)
+    print(seed, mean, lo, hi)
+    assert abs(mean - r) <= 0.03 * r
+    assert abs(lo - r) <= 0.1 * r and abs(hi - r) <= 0.1 * r
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2])
+def test_loiter_in_steady_wind(seed):
+    r = 60.0
+    t_reached, rows = fly_loiter_scenario(wind_m_s=4.0, seed=seed, radius_m=r,
+                                          after_s=25.0 + 2 * math.pi * r / 8.0)
+    assert t_reached is not None
+    mean, lo, hi = circle_figures(t_reached, rows, r)
+    print(seed, mean, lo, hi)
+    assert abs(lo - r) <= 0.15 * r and abs(hi - r) <= 0.15 * r
 
 
 @pytest.mark.slow
