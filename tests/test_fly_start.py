@@ -40,3 +40,38 @@ def test_armed_start_holds_its_height_while_the_estimate_converges(tmp_path):
     assert b"Holding level at trim until the estimate converges" in tlog, log[-2000:]
     assert b"Navigation estimate converged: AUTO" in tlog
     assert rep.waypoints_reached == 0 or rep.reached[0][0] > 10.0  # the mission began at convergence
+
+
+def test_gps_loss_holds_level_and_says_so():
+    """The GPS switched off in flight (SIM_GPS_DISABLE): the estimate's position goes, its attitude
+    and the barometric altitude stay; the vehicle says so and holds its height (measured: within
+    0.7 m for 60 s; gliding, as before, it sank ~2 m/s)."""
+    from ppg_sitl.testing.fixture import sitl_vehicle
+
+    with sitl_vehicle(speedup=20.0) as v:
+        texts: list[str] = []
+
+        def until(sim_s: float):
+            last = None
+            while True:
+                m = v.wait(["HIL_STATE_QUATERNION", "STATUSTEXT"], 20.0)
+                if m is None:
+                    return last
+                if m.get_type() == "STATUSTEXT":
+                    texts.append(m.text)
+                else:
+                    last = m
+                    if m.time_usec * 1e-6 >= sim_s:
+                        return m
+
+        h0 = until(30.0)
+        assert h0 is not None and any("converged" in t for t in texts), texts
+        v.mav.param_set_send(1, 1, b"SIM_GPS_DISABLE", 1.0, 9)
+        alts = []
+        for t in range(40, 95, 5):
+            h = until(float(t))
+            assert h is not None
+            alts.append(h.alt * 1e-3 - h0.alt * 1e-3)
+        joined = "".join(texts)
+        assert "Navigation estimate lost: holding level at trim" in joined, texts
+        assert max(abs(a) for a in alts) <= LOST_MAX_M, alts
