@@ -306,24 +306,24 @@ def cmd_synth(args) -> int:
 
     model = _model(args.vehicle)
     try:
-        name, vals = fx.parse_hide(args.hide)
-        if name != "none":
-            fx.get(name)
-        s = synthesize(model, name, vals, manoeuvre=args.manoeuvre, duration_s=args.duration,
+        hides = fx.parse_hides(args.hide)
+        for name, _ in hides:
+            if name != "none":
+                fx.get(name)
+        s = synthesize(model, hides, manoeuvre=args.manoeuvre, duration_s=args.duration,
                        noise=args.noise, seed=args.seed)
     except (ValueError, RuntimeError) as exc:
         raise CliError(str(exc)) from None
     write_csv(args.out, s.log.t, s.log.inputs, s.log.channels)
     hidden = ", ".join(f"{k}={v:.6g}" for k, v in s.truth.items())
-    print(f"wrote {args.out} ({len(s.log.t)} rows; hidden: {name}{(' ' + hidden) if hidden else ''})")
+    print(f"wrote {args.out} ({len(s.log.t)} rows; hidden: {s.effect}{(' ' + hidden) if hidden else ''})")
     return 0
 
 
 def cmd_diagnose(args) -> int:
     from ppg_sitl.ident.diagnose import diagnose
     from ppg_sitl.ident.logs import LogError, read_log
-    from ppg_sitl.ident.overlay import write_overlay
-    from ppg_sitl.ident.report import text_summary, write_report
+    from ppg_sitl.ident.report import text_summary, write_combined_overlay, write_report
 
     model = _model(args.vehicle)
     try:
@@ -340,7 +340,7 @@ def cmd_diagnose(args) -> int:
             Path(args.report) / "overlay.yaml" if args.report else Path(Path(args.log).stem + "-overlay.yaml"))
         out.parent.mkdir(parents=True, exist_ok=True)
         try:
-            write_overlay(out, args.vehicle, model.vehicle, d.cause,
+            write_combined_overlay(out, args.vehicle, model.vehicle, d.causes or [d.cause],
                           {k: v["value"] for k, v in d.parameters.items()},
                           {k: v["sigma"] for k, v in d.parameters.items()}, source=Path(args.log).name)
             d.overlay = str(out)
@@ -419,7 +419,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=cmd_calibrate)
 
     sy = sub.add_parser("synth", help="measured-looking log of the model with one hidden effect")
-    sy.add_argument("--hide", default="none", help="EFFECT[:PARAM=VALUE,...] or none (default none)")
+    sy.add_argument("--hide", default="none",
+                    help="EFFECT[:PARAM=VALUE,...][,EFFECT2[:...]] (several effects hidden together) "
+                         "or none (default none)")
     sy.add_argument("--manoeuvre", "--maneuver", default="rich",
                     help="rich (default), collective-impulse, differential-impulse, differential-wave, "
                          "left-step, none")

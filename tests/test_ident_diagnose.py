@@ -162,3 +162,36 @@ def test_a_gap_splits_the_log_and_both_segments_are_used(model, tmp_path):
     # attitude), which leaves a bias of a few sigma; 10 % here
     assert d.parameters["wind_n_m_s"]["value"] == pytest.approx(-2.0, abs=0.2)
     assert d.parameters["wind_e_m_s"]["value"] == pytest.approx(3.0, abs=0.3)
+
+
+def test_hide_parses_several_effects():
+    assert fx.parse_hides("wind:wind_n_m_s=-3,wind_e_m_s=2,relative_roll:k_roll=1500,c_roll=20") == [
+        ("wind", {"wind_n_m_s": -3.0, "wind_e_m_s": 2.0}), ("relative_roll", {"k_roll": 1500.0, "c_roll": 20.0})]
+    assert fx.parse_hides("wind,imu_bias") == [("wind", {}), ("imu_bias", {})]
+    assert fx.parse_hides("none") == [("none", {})]
+    with pytest.raises(ValueError, match="more than once"):
+        fx.parse_hides("wind,wind")
+    with pytest.raises(ValueError, match="combines with no effect"):
+        fx.parse_hides("none,wind")
+
+
+def test_two_hidden_effects_are_both_found_and_flown(tmp_path, capsys):
+    # the paper's case in small: a wind and a canopy-payload relative roll at once
+    truth = {"wind_n_m_s": -3.0, "wind_e_m_s": 2.0, "k_roll": 1500.0, "c_roll": 20.0}
+    log = tmp_path / "two.csv"
+    assert main(["synth", "--hide", "wind:wind_n_m_s=-3,wind_e_m_s=2,relative_roll:k_roll=1500,c_roll=20",
+                 "--duration", str(DURATION), "--seed", "5", "--out", str(log)]) == 0
+    assert "hidden: wind+relative_roll" in capsys.readouterr().out
+    ov = tmp_path / "ov.yaml"
+    assert main(["diagnose", str(log), "--json", "--no-progress", "--overlay", str(ov)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["cause"] == "wind" and out["causes"] == ["wind", "relative_roll"], out["causes"]
+    for p, v in truth.items():
+        est = out["parameters"][p]
+        assert abs(est["value"] - v) <= Z_MAX * est["sigma"] + 1e-9 * abs(v), (p, est, v)
+    # the stage that found nothing more is reported, and the overlay carries both effects
+    assert out["combined_candidates"] and not any(c["strong"] for c in out["combined_candidates"][-1])
+    import yaml
+
+    ext = yaml.safe_load(ov.read_text())["extensions"]
+    assert ext["wind_n_m_s"] == pytest.approx(-3.0, abs=0.1) and ext["k_roll"] == pytest.approx(1500.0, rel=0.05)

@@ -44,6 +44,21 @@ def test_tlog_with_sim_wind_is_diagnosed_as_that_wind(tlog):
     from_deg = math.degrees(math.atan2(-we, -wn)) % 360.0  # the air moves away from FROM_DEG
     assert speed == pytest.approx(SPEED, abs=0.1 * SPEED)
     assert abs((from_deg - FROM_DEG + 180.0) % 360.0 - 180.0) < 8.0
+    # the stated uncertainty covers the truth (coloured residuals: block sandwich, per-channel
+    # autocorrelation; over seeds see benchmarks/bench_diagnose.py --tlogs)
+    truth = {"wind_n_m_s": -SPEED * math.cos(math.radians(FROM_DEG)),
+             "wind_e_m_s": -SPEED * math.sin(math.radians(FROM_DEG))}
+    for p, v in truth.items():
+        est = d.parameters[p]
+        assert abs(est["value"] - v) <= 4.0 * est["sigma"], (p, est, v)
+
+
+def test_tlog_first_row_carries_only_the_imu(tlog):
+    # the first reports of `ppg-sitl run` precede its first step: still-air velocity beside a
+    # wind set at start (one such sample pulled the fitted wind ~0.1 m/s towards zero)
+    log = read_tlog(tlog, Model.load().vehicle)
+    assert all(not math.isfinite(log.channels[c][0]) for c in ("vn", "ve", "vd", "roll", "north_m"))
+    assert math.isfinite(log.channels["gyro_x"][0])
 
 
 def test_tlog_without_imu_is_refused(tmp_path):

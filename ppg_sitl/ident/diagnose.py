@@ -34,6 +34,9 @@ SIG_MIN = 4.0
 SIGNATURE_SHARE = 0.5
 BAD_RESIDUAL = 1e3
 GRID_S = 30.0
+#: time blocks of the cluster-robust (sandwich) uncertainty (ppg_sitl.ident.fit): longer than the
+#: correlation time of a navigation filter's errors, short enough for several in a training part
+BLOCK_S = 6.0
 #: channels the initial state of a segment after a gap is fitted in (a steady wind leaves them alone)
 IC_CHANNELS = ("gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z", "roll", "pitch", "yaw")
 
@@ -83,11 +86,17 @@ class Diagnosis:
     best: Candidate | None = None
     series: dict = field(default_factory=dict)
     twins: list = field(default_factory=list)  #: the candidates an ``ambiguous`` cause names
+    #: every named cause, strongest first (``cause`` is the first): combined effects
+    causes: list = field(default_factory=list)
+    #: the candidates tried on top of the named causes, per added stage (summaries)
+    stage2: list = field(default_factory=list)
 
     def to_json(self) -> dict:
         """The ``--json`` document (non-finite numbers as null, so it stays valid JSON)."""
         return _finite({"cause": self.cause, "candidates": [c.summary() for c in self.candidates],
-                        "parameters": self.parameters, "gain": self.gain, "overlay": self.overlay,
+                        "causes": list(self.causes), "parameters": self.parameters,
+                        "gain": self.gain, "overlay": self.overlay,
+                        **({"combined_candidates": self.stage2} if self.stage2 else {}),
                         "notes": self.notes,
                         **({"ambiguous_between": self.twins} if self.twins else {}),
                         **({"separating": self.separating} if self.separating else {})})
@@ -142,6 +151,24 @@ class _Data:
             vecs.append(w.T[ok.T])  # channel by channel (for the autocorrelation)
         return np.concatenate(vecs)
 
+    def channel_ids(self, part) -> np.ndarray:
+        """The channel (index) of every element of :meth:`weighted` on ``part``."""
+        vecs = []
+        for rp, m in zip(self.reps, part):
+            ok = rp.mask[m]
+            vecs.append(np.broadcast_to(np.arange(ok.shape[1])[None, :], ok.shape).T[ok.T])
+        return np.concatenate(vecs)
+
+    def blocks(self, part) -> np.ndarray:
+        """The time block (BLOCK_S) of every element of :meth:`weighted` on ``part``."""
+        vecs, base = [], 0
+        for rp, m in zip(self.reps, part):
+            b = np.floor((rp.t[m] - rp.t[0]) / BLOCK_S).astype(int) + base
+            base = int(b.max()) + 1 if len(b) else base
+            ok = rp.mask[m]
+            vecs.append(np.broadcast_to(b[:, None], ok.shape).T[ok.T])
+        return np.concatenate(vecs)
+
     def cost_by_channel(self, res, part) -> dict:
         out = {}
         for j, ch in enumerate(self.channels):
@@ -159,6 +186,71 @@ def _variant(data: _Data, effect, x) -> fx.Variant:
     v = data.nominal.copy()
     effect.apply(v, np.asarray(x, float))
     return v
+
+
+def _fixed_out(data: _Data, effect):
+    """Kernel outputs of an effect that does not simulate: the nominal replay, or (a stack on
+    top of fitted effects that do) that of its fixed base."""
+    out = getattr(effect, "base_out", None)
+    return data.nominal_out if out is None else out
+
+
+class _Stack:
+    """Effects applied together (combined causes): ``fixed`` [(effect, x)] first, held at fitted
+    values, then the ``free`` effects, whose parameters are concatenated in that order.  It has
+    the :class:`~ppg_sitl.ident.effects.Effect` interface the fit and the judgement use;
+    ``base_out`` (the fixed effects' kernel outputs per segment) replaces the replay when no
+    free effect changes the dynamics."""
+
+    def __init__(self, free, fixed=(), base_out=None):
+        self.free, self.fixed = list(free), [(e, np.asarray(x, float)) for e, x in fixed]
+        self.effects = [e for e, _ in self.fixed] + self.free
+        self.name = "+".join(e.name for e in self.effects)
+        self.params = tuple(q for e in self.free for q in e.params)
+        self.sizes = [len(e.params) for e in self.free]
+        self.simulate = any(e.simulate for e in self.free)
+        self.base_out = base_out if self.fixed else None
+        self.signature = tuple(dict.fromkeys(c for e in self.free for c in e.signature))
+        self.stochastic = False
+
+    def _cat(self, what, model):
+        return np.concatenate([np.asarray(getattr(e, what)(model), float) for e in self.free])
+
+    def nominal(self, model):
+        return self._cat("nominal", model)
+
+    def prior_scale(self, model):
+        return self._cat("prior_scale", model)
+
+    def step(self, model):
+        return self._cat("step", model)
+
+    def resolution(self, model):
+        return self._cat("resolution", model)
+
+    def bounds(self, model):
+        b = [e.bounds(model) for e in self.free]
+        return np.concatenate([lo for lo, _ in b]), np.concatenate([hi for _, hi in b])
+
+    def grid(self, model) -> list:
+        """The free effect's own grid plus the given start points (one free effect only)."""
+        if len(self.free) != 1:
+            return []
+        return list(self.free[0].grid(model)) + list(getattr(self, "extra_starts", []))
+
+    def split(self, x) -> list:
+        """The free effects' parameter vectors."""
+        out, k = [], 0
+        for n in self.sizes:
+            out.append(np.asarray(x[k:k + n], float))
+            k += n
+        return out
+
+    def apply(self, v, x):
+        for e, xf in self.fixed:
+            e.apply(v, xf)
+        for e, xe in zip(self.free, self.split(np.asarray(x, float))):
+            e.apply(v, xe)
 
 
 def _evaluate_factory(data: _Data, effs, part):
@@ -179,10 +271,12 @@ def _evaluate_factory(data: _Data, effs, part):
             if i in pos:
                 outs = [o[pos[i]] for o in outs_by_seg]
             else:
-                outs = data.nominal_out
+                outs = _fixed_out(data, effs[points[i][0]])
             res = data.residuals(outs, variants[i])
             res_all[i] = data.weighted(res, part)
         return res_all
+    # (for the uncertainty of coloured residuals: ppg_sitl.ident.fit)
+    evaluate.blocks, evaluate.channels = data.blocks(part), data.channel_ids(part)
     return evaluate
 
 
@@ -279,6 +373,7 @@ def _global_stage(problems, effs, model, evaluate, bar, keep: int = 1) -> None:
         if best:
             p.x0 = best[0]
             p.starts = best[1:]
+            p.grid_cost = cs[0][0]
     if bar is not None:
         bar.update(1)
 
@@ -328,6 +423,124 @@ def _separating_channel(data: _Data, a: Candidate, b: Candidate, effs_by_name) -
     return name if best > 3.0 else ""
 
 
+def _judge(data: _Data, model, effs, problems, ref_ch: dict, k_ln: float, new_k: int | None = None):
+    """Held-out evidence for each fitted effect (or :class:`_Stack`) against the reference costs
+    ``ref_ch`` (per channel: the nominal model's, or the causes already named).  ``new_k``: only
+    the last new_k parameters (an effect added to named causes) count for the significance and
+    the information criterion's penalty.  Returns (candidates, {name: (residuals, outputs)})."""
+    J_ref = sum(ref_ch.values())
+    variants = [_variant(data, e, p.x) for e, p in zip(effs, problems)]
+    sim_idx = [i for i, e in enumerate(effs) if e.simulate]
+    outs_seg = [rp.run([variants[i] for i in sim_idx])[0] if sim_idx else None for rp in data.reps]
+    cands, res_by = [], {}
+    for i, (e, p) in enumerate(zip(effs, problems)):
+        outs = ([o[sim_idx.index(i)] for o in outs_seg] if e.simulate else _fixed_out(data, e))
+        res = data.residuals(outs, variants[i])
+        res_by[e.name] = (res, outs)
+        Jc = data.cost_by_channel(res, data.held)
+        Jh = sum(Jc.values())
+        w = data.weighted(res, data.held)
+        # samples per independent sample of the misfit: a residual at (or below) the noise level
+        # counts every sample, whatever the colour of what little is left
+        infl = 1.0 + (stats.inflation(w) - 1.0) * max(0.0, 1.0 - len(w) / max(float(w @ w), 1e-300))
+        gain_ch = {ch: ref_ch[ch] - Jc[ch] for ch in ref_ch}
+        pos = sum(max(g, 0.0) for g in gain_ch.values())
+        share = (sum(max(gain_ch[ch], 0.0) for ch in e.signature if ch in gain_ch) / pos) if pos > 0 else 0.0
+        nom = e.nominal(model)
+        sg = np.sqrt(p.sigma ** 2 + e.resolution(model) ** 2)
+        z = np.abs(p.x - nom) / np.maximum(sg, 1e-300)
+        k = len(p.x) if new_k is None else new_k
+        z = z[len(z) - k:]
+        sig = float(np.max(z)) if len(z) else 0.0
+        c = Candidate(e.name, e.params, p.x, sg, nom, p.cost, Jh, Jc,
+                      (J_ref - Jh) / infl - k * k_ln, sig, share, infl, corr=p.corr, flat=p.flat)
+        c.iterations = p.iterations
+        c.strong = c.score > SCORE_MIN and c.significance > SIG_MIN and c.signature_share >= SIGNATURE_SHARE
+        if p.flat:
+            c.note = f"{len(p.flat)} flat direction(s) in the parameters"
+        cands.append(c)
+    return cands, res_by
+
+
+def _problem(e, model, x0=None, starts=()) -> Problem:
+    nom = np.asarray(e.nominal(model), float)
+    lo, hi = e.bounds(model)
+    x0 = nom.copy() if x0 is None else np.clip(np.asarray(x0, float), lo, hi)
+    return Problem(e.name, x0, lo, hi, e.step(model), nom.copy(), e.prior_scale(model),
+                   starts=[np.asarray(x, float) for x in starts])
+
+
+#: at most this many causes are named together
+MAX_CAUSES = 3
+#: LM iterations of an effect fitted on top of named causes (it starts from its own stage-1 fit)
+STAGE2_ITER = 8
+
+
+def _combine(data: _Data, model, effs, problems, best: Candidate, best_effect, best_res, k_ln: float,
+             max_iter: int, first):
+    """Forward selection on top of the named cause: every other effect is fitted with the causes
+    so far held at their values (starting from its own stand-alone fit) and judged on the
+    held-out data against them, by the same rules (held-out information criterion with only the
+    added parameters penalised, their significance, the gain in the added effect's signature
+    channels).  The strongest that passes, with no other explaining the rest about equally
+    well, is refitted jointly with the causes and kept if it still passes; then the next.
+    Returns (joint candidate, its stack, the stage summaries, (residuals, outputs))."""
+    chosen, x_chosen = [best_effect], np.asarray(best.x, float)
+    stack = _Stack([best_effect])
+    cand, (res, outs) = best, best_res
+    stage1_x = {e.name: p.x for e, p in zip(effs, problems)}
+    summaries = []
+    while len(chosen) < MAX_CAUSES:
+        rest = [e for e in effs if e not in chosen]
+        if not rest:
+            break
+        ref_ch = cand.J_held_ch
+        fixed = list(zip(chosen, stack.split(x_chosen)))
+        tries = [_Stack([e], fixed=fixed, base_out=outs) for e in rest]
+        for t, e in zip(tries, rest):
+            t.extra_starts = [stage1_x[e.name]]
+        probs = [_problem(t, model, stage1_x[e.name]) for t, e in zip(tries, rest)]
+        # the grid and the stand-alone fit on the first GRID_S: the best seeds each fit
+        ev_first = _evaluate_factory(data, tries, first)
+        _global_stage(probs, tries, model, ev_first, None)
+        # screening: an effect with a grid that gains less than SCORE_MIN there over the causes
+        # so far (the same rows) is not fitted (effects without a grid start from the nominal:
+        # always fitted; they are the cheap sensor effects and the wind)
+        (r_base,) = ev_first([(0, tries[0].nominal(model))])
+        J_first = float(r_base @ r_base)
+        keep = [i for i, (t, p) in enumerate(zip(tries, probs))
+                if not t.free[0].grid(model) or J_first - getattr(p, "grid_cost", J_first) > SCORE_MIN]
+        tries, probs, rest = [tries[i] for i in keep], [probs[i] for i in keep], [rest[i] for i in keep]
+        if not tries:
+            break
+        fit_batch(probs, _evaluate_factory(data, tries, data.train), max_iter=min(max_iter, STAGE2_ITER),
+                  inflation=stats.inflation)
+        c2, _ = _judge(data, model, tries, probs, ref_ch, k_ln)
+        c2.sort(key=lambda c: -c.score)
+        summaries.append([{**c.summary(), "on_top_of": "+".join(e.name for e in chosen)} for c in c2])
+        top = c2[0] if c2 and c2[0].strong else None
+        if top is None:
+            break
+        twins = [c for c in c2[1:] if c.score > SCORE_MIN and (c.J_held - top.J_held)
+                 / max(c.inflation, top.inflation) < SCORE_MIN + k_ln * (len(c.x) + len(top.x))]
+        if twins:
+            break  # the rest is explained about equally well by two effects: name neither
+        add = rest[[t.name for t in tries].index(top.name)]
+        joint = _Stack(chosen + [add])
+        joint.signature = add.signature  # (the gain over the causes so far must land in its channels)
+        jp = _problem(joint, model, np.concatenate([x_chosen, top.x]))
+        fit_batch([jp], _evaluate_factory(data, [joint], data.train), max_iter=max_iter,
+                  inflation=stats.inflation)
+        (jc,), jres = _judge(data, model, [joint], [jp], ref_ch, k_ln, new_k=len(add.params))
+        if not jc.strong:
+            summaries[-1][0]["note"] = "not kept: the joint fit does not hold it"
+            break
+        chosen.append(add)
+        stack, x_chosen = _Stack(list(chosen)), np.asarray(jc.x, float)
+        cand, (res, outs) = jc, jres[joint.name]
+    return cand, stack, summaries, (res, outs)
+
+
 def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float = 30.0,
              max_iter: int = 12, progress: bool = False, sub: int = 1) -> Diagnosis:
     notes = list(log.notes)
@@ -347,12 +560,7 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
             notes.append(f"{name}: not identifiable from the channels present (needs {need})")
             continue
         effs.append(e)
-    problems = []
-    for e in effs:
-        x0 = e.nominal(model)
-        lo, hi = e.bounds(model)
-        problems.append(Problem(e.name, x0.astype(float), lo, hi, e.step(model), x0.astype(float),
-                                e.prior_scale(model)))
+    problems = [_problem(e, model) for e in effs]
     bar = None
     if progress:
         from tqdm import tqdm
@@ -367,36 +575,8 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
     if bar is not None:
         bar.close()
     # judge on held-out data
-    final_pts = [(i, p.x) for i, p in enumerate(problems)]
-    variants = [_variant(data, effs[pi], x) for pi, x in final_pts]
-    sim_idx = [i for i, e in enumerate(effs) if e.simulate]
-    outs_seg = [rp.run([variants[i] for i in sim_idx])[0] if sim_idx else None for rp in data.reps]
-    cands, res_by = [], {}
     k_ln = math.log(max(n_held, 2))
-    for i, (e, p) in enumerate(zip(effs, problems)):
-        outs = ([o[sim_idx.index(i)] for o in outs_seg] if e.simulate else data.nominal_out)
-        res = data.residuals(outs, variants[i])
-        res_by[e.name] = (res, outs)
-        Jc = data.cost_by_channel(res, data.held)
-        Jh = sum(Jc.values())
-        w = data.weighted(res, data.held)
-        # samples per independent sample of the misfit: a residual at (or below) the noise level
-        # counts every sample, whatever the colour of what little is left
-        infl = 1.0 + (stats.inflation(w) - 1.0) * max(0.0, 1.0 - len(w) / max(float(w @ w), 1e-300))
-        gain_ch = {ch: J0_ch[ch] - Jc[ch] for ch in J0_ch}
-        pos = sum(max(g, 0.0) for g in gain_ch.values())
-        share = (sum(max(gain_ch[ch], 0.0) for ch in e.signature if ch in gain_ch) / pos) if pos > 0 else 0.0
-        nom = e.nominal(model)
-        sig = float(np.max(np.abs(p.x - nom) / np.maximum(np.sqrt(p.sigma ** 2 + e.resolution(model) ** 2),
-                                                            1e-300))) if len(p.x) else 0.0
-        sg = np.sqrt(p.sigma ** 2 + e.resolution(model) ** 2)
-        c = Candidate(e.name, e.params, p.x, sg, nom, p.cost, Jh, Jc,
-                      (J0 - Jh) / infl - len(p.x) * k_ln, sig, share, infl, corr=p.corr, flat=p.flat)
-        c.iterations = p.iterations
-        c.strong = c.score > SCORE_MIN and c.significance > SIG_MIN and c.signature_share >= SIGNATURE_SHARE
-        if p.flat:
-            c.note = f"{len(p.flat)} flat direction(s) in the parameters"
-        cands.append(c)
+    cands, res_by = _judge(data, model, effs, problems, J0_ch, k_ln)
     cands.sort(key=lambda c: -c.score)
     cause, separating, twin_names = "none", "", []
     best = cands[0] if cands and cands[0].strong else None
@@ -444,7 +624,16 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
                 notes = [n for n in notes if not n.startswith(("best candidate", "a discrepancy remains"))]
                 notes.append("turbulence is judged statistically: the residual variance per channel matches "
                              "that of a random gust field (a random field cannot be replayed sample by sample)")
-    show = best if best is not None else None
+    show, show_effect, causes, stage2 = None, None, [], []
+    if cause not in ("none", "ambiguous", "turbulence") and best is not None:
+        by_name = {e.name: e for e in effs}
+        show, show_effect, stage2, more = _combine(data, model, effs, problems, best, by_name[best.name],
+                                                   res_by[best.name], k_ln, max_iter, first)
+        res_by[show.name] = more
+        causes = [e.name for e in show_effect.effects]
+        if len(causes) > 1:
+            notes.append(f"combined causes: {' + '.join(causes)} (each added effect earned its place on "
+                         "the held-out data on top of those before it; fitted jointly)")
     stats_before = _series_stats(data, res0, data.held)
     stats_after, gain, params = {}, {}, {}
     series = {"t": [rp.t for rp in data.reps], "Y": [rp.Y for rp in data.reps], "channels": present,
@@ -453,7 +642,7 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
     if show is not None:
         res1, outs1 = res_by[show.name]
         stats_after = _series_stats(data, res1, data.held)
-        series["extended"] = _plot_predictions(data, outs1, _variant(data, fx.get(show.name), show.x), res1)
+        series["extended"] = _plot_predictions(data, outs1, _variant(data, show_effect, show.x), res1)
         for ch in present:
             b, a = stats_before.get(ch, {}), stats_after.get(ch, {})
             if not b:
@@ -469,5 +658,8 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
         params = {p: {"value": float(v), "sigma": float(s)} for p, v, s in zip(show.params, show.x, show.sigma)}
     if cause == "turbulence":
         params = {p: {"value": float(v), "sigma": float(sg)} for p, v, sg in zip(turb.params, turb.x, turb.sigma)}
+    if cause == "turbulence":
+        causes = ["turbulence"]
     return Diagnosis(cause, cands, params, gain, stats_before, stats_after, notes, J0, n_held,
-                     separating=separating, best=show, series=series, twins=twin_names)
+                     separating=separating, best=show, series=series, twins=twin_names,
+                     causes=causes, stage2=stage2)

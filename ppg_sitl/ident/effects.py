@@ -132,8 +132,11 @@ class Wind(_Base):
         return np.array([-20.0, -20.0, -3.0]), np.array([20.0, 20.0, 3.0])
 
     def resolution(self, model):
-        # heading anchored to ~1 mrad at ~10 m/s airspeed, initial velocity to ~0.05 m/s
-        return np.array([0.02, 0.02, 0.01])
+        # heading anchored to ~1 mrad at ~10 m/s airspeed, initial velocity to ~0.05 m/s; on
+        # `ppg-sitl run` tlogs (a navigation filter's velocity and attitude at 10 Hz, servo reports
+        # at 4 Hz) the fitted horizontal wind scatters 0.05-0.06 m/s about the truth over seeds
+        # (a flight-dependent replay error the residual's colour does not show)
+        return np.array([0.05, 0.05, 0.01])
 
     def apply(self, v, x):
         v.wind = v.wind + np.asarray(x, float)
@@ -418,6 +421,30 @@ def values_of(effect: Effect, model, given: dict[str, float]) -> np.ndarray:
                              f"{', '.join(effect.params)})")
         x[effect.params.index(k)] = float(val)
     return x
+
+
+def parse_hides(text: str) -> list[tuple[str, dict[str, float]]]:
+    """``EFFECT[:PARAM=VALUE,...][,EFFECT[:PARAM=VALUE,...]]...`` -> [(name, {param: value})].
+
+    A comma-separated item that is an effect's name, or ``EFFECT:PARAM=VALUE``, starts the next
+    effect (parameter names never contain ':' and no parameter is named like an effect), e.g.
+    ``wind:wind_n_m_s=-3,relative_roll:k_roll=1500,c_roll=20``; ``none`` alone hides nothing."""
+    items = [s.strip() for s in text.split(",")]
+    groups: list[list[str]] = []
+    for item in items:
+        head = item.partition("=")[0]
+        if not groups or ":" in head or (not item.partition("=")[1] and item in LIBRARY):
+            groups.append([item])
+        else:
+            groups[-1].append(item)
+    out = [parse_hide(",".join(g)) for g in groups]
+    names = [n for n, _ in out]
+    if len(out) > 1 and "none" in names:
+        raise ValueError(f"--hide {text!r}: none hides nothing and combines with no effect")
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ValueError(f"--hide {text!r}: {', '.join(dup)} named more than once")
+    return out
 
 
 def parse_hide(text: str) -> tuple[str, dict[str, float]]:

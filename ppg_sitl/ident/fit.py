@@ -13,6 +13,18 @@ covariance s^2 (J^T J)^-1 with s^2 the reduced chi-square, inflated by the
 residual's autocorrelation (samples per independent sample); correlations and the
 flat directions (eigenvectors of J^T J with relative eigenvalue below FLAT_RCOND)
 are reported.
+
+Coloured residuals: a residual vector mixes white channels (the IMU) with slowly wandering
+ones (GPS or a navigation filter's estimates, a model error that drifts); one
+autocorrelation over all of them counts the white ones and understates the uncertainty of
+parameters that only the coloured channels see.  When ``evaluate`` carries ``blocks`` (the
+time block, BLOCK_S long, of every residual element), a cluster-robust sandwich is formed
+as well: bread (J^T J + W^2)^-1, meat the sum over blocks of (sum of J_i r_i)(...)^T times
+B / (B - 1); every parameter's sigma is the larger of the two (the correlations stay those
+of the classic estimate).  When it carries ``channels`` (the channel of every element), each
+parameter's classic variance is also inflated by the autocorrelation of the channels that
+inform it (each channel's samples per independent sample, weighted by that channel's share of
+the parameter's J^T J diagonal), rather than by the pooled one.
 """
 
 from __future__ import annotations
@@ -25,6 +37,41 @@ import numpy as np
 from ppg_sitl.analysis.fitcore import FLAT_RCOND, identifiability
 
 PRIOR_WEIGHT = 10.0
+
+
+def channel_inflation(J, r, channels, inflation: Callable, pooled: float) -> np.ndarray:
+    """Per parameter: the autocorrelation inflation of the channels that inform it, relative to
+    the pooled one already in the classic covariance (at least 1)."""
+    channels = np.asarray(channels)
+    if len(channels) != len(r):
+        return np.ones(J.shape[1])
+    d = J * J
+    tot = np.maximum(d.sum(axis=0), 1e-300)
+    f = np.zeros(J.shape[1])
+    for c in np.unique(channels):
+        m = channels == c
+        f += d[m].sum(axis=0) / tot * float(inflation(r[m]))
+    return np.maximum(1.0, f / max(pooled, 1e-12))
+
+
+def sandwich_sigma(J, r, blocks, prior_weight) -> np.ndarray | None:
+    """Cluster-robust (time blocks) standard deviations at a least-squares solution; None with
+    fewer than 3 blocks."""
+    blocks = np.asarray(blocks)
+    ids, inv = np.unique(blocks, return_inverse=True)
+    B = len(ids)
+    if B < 3 or len(inv) != len(r):
+        return None
+    g = J * np.asarray(r, float)[:, None]
+    S = np.zeros((B, J.shape[1]))
+    np.add.at(S, inv, g)
+    meat = S.T @ S * (B / (B - 1.0))
+    A = J.T @ J + np.diag(np.asarray(prior_weight, float) ** 2)
+    try:
+        Ai = np.linalg.inv(A)
+    except np.linalg.LinAlgError:
+        return None
+    return np.sqrt(np.abs(np.diag(Ai @ meat @ Ai)))
 
 
 @dataclass
@@ -46,6 +93,7 @@ class Problem:
     flat: list = field(default_factory=list)
     iterations: int = 0
     dof: int = 0
+    sigma_classic: np.ndarray = None  #: the classic sigma where the block sandwich replaced it
 
 
 def _prior_rows(p: Problem, x):
@@ -136,4 +184,15 @@ def fit_batch(problems: list[Problem], evaluate: Callable, max_iter: int = 10, t
             idf = identifiability(J, r, [str(i) for i in range(k)], prior_weight=Wp,
                                   inflation=infl, flat_rcond=FLAT_RCOND)
             p.cov, p.sigma, p.corr, p.flat = idf.cov, idf.sigma, idf.corr, idf.flat_vectors
+            chans = getattr(evaluate, "channels", None)
+            if chans is not None and inflation is not None:
+                p.sigma_classic = p.sigma
+                p.sigma = p.sigma * np.sqrt(channel_inflation(J, r, chans, inflation, infl))
+                p.cov = p.corr * np.outer(p.sigma, p.sigma)
+            blocks = getattr(evaluate, "blocks", None)
+            if blocks is not None:
+                ss = sandwich_sigma(J, r, blocks, Wp)
+                if ss is not None and np.all(np.isfinite(ss)):
+                    p.sigma = np.maximum(p.sigma, ss)
+                    p.cov = p.corr * np.outer(p.sigma, p.sigma)
     return problems

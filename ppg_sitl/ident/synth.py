@@ -84,14 +84,17 @@ def gust_history(n: int, dt: float, sigma: float, length: float, rng, airspeed: 
 @dataclass
 class Synth:
     log: Log
-    effect: str
-    truth: dict[str, float]
+    effect: str                #: the hidden effect, or their names joined by "+"
+    truth: dict[str, float]    #: every hidden parameter (the library's names are unique)
     clean: np.ndarray  #: noise-free channels (n, C) in log.channels order
+    effects: tuple = ()        #: the hidden effects' names
 
 
-def synthesize(model, hide: str = "none", values: dict | None = None, manoeuvre: str = "rich",
+def synthesize(model, hide="none", values: dict | None = None, manoeuvre: str = "rich",
                duration_s: float = 120.0, noise: str = "default", seed: int = 0) -> Synth:
-    """A log of the model with the effect ``hide`` (or "none") at the given parameter values."""
+    """A log of the model with the effect ``hide`` (or "none") at the given parameter values;
+    ``hide`` may also be a list of (effect, values) pairs (:func:`effects.parse_hides`): all of
+    them hidden together (``values`` then unused)."""
     if noise not in NOISE_LEVELS:
         raise ValueError(f"unknown noise level {noise!r} (known: {', '.join(NOISE_LEVELS)})")
     if not (duration_s > 2.0 * 2):
@@ -104,15 +107,18 @@ def synthesize(model, hide: str = "none", values: dict | None = None, manoeuvre:
     n = int(round(duration_s * RATE_HZ)) + 1
     t = np.arange(n) / RATE_HZ
     U = manoeuvre_inputs(manoeuvre, t)
-    if hide != "none":
-        e = fx.get(hide)
-        x = fx.values_of(e, model, values)
-        truth = dict(zip(e.params, map(float, x)))
+    pairs = [(hide, values)] if isinstance(hide, str) else [(h, dict(vv or {})) for h, vv in hide]
+    pairs = [(h, vv) for h, vv in pairs if h != "none" or vv]
+    for h, vv in pairs:
+        if h == "none":
+            raise ValueError("--hide none takes no parameters")
+        e = fx.get(h)
+        x = fx.values_of(e, model, vv)
+        truth.update(zip(e.params, map(float, x)))
         e.apply(v, x)
-        if hide == "turbulence":
+        if h == "turbulence":
             gust = gust_history(n, 1.0 / RATE_HZ, 1.0, truth["length_m"], rng)
-    elif values:
-        raise ValueError("--hide none takes no parameters")
+    hide = "+".join(h for h, _ in pairs) or "none"
     chans = {c: np.zeros(n) for c in ("gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z", "roll",
                                       "pitch", "yaw", "north_m", "east_m", "down_m", "vn", "ve", "vd",
                                       "airspeed", "baro_alt_m")}
@@ -155,4 +161,5 @@ def synthesize(model, hide: str = "none", values: dict | None = None, manoeuvre:
     log.channels = chans
     log.segments, log.notes, _ = split_segments(t, "synth")
     log.source = f"synth:{hide}"
-    return Synth(log, hide, truth, np.column_stack([clean[c] for c in chans]))
+    return Synth(log, hide, truth, np.column_stack([clean[c] for c in chans]),
+                 tuple(h for h, _ in pairs))

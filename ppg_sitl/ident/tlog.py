@@ -8,10 +8,11 @@ placed on the IMU row at or just after their own time and left empty elsewhere:
 * GLOBAL_POSITION_INT: vn, ve, vd (cm/s), and north_m, east_m, down_m from lat/lon/alt
   about the first fix (flat earth)
 * GPS_RAW_INT: position, when no GLOBAL_POSITION_INT came
-* VFR_HUD: airspeed (its time: the latest timestamped message before it)
+* VFR_HUD: airspeed (its time: the latest timestamped message before it, plus the tlog
+  stamps' step since that message)
 * SERVO_OUTPUT_RAW: the inputs (channel functions 1 left brake, 2 right brake, 3 throttle as
-  ``ppg-sitl run`` sets them, ``(pwm - trim) / (max - trim)`` with trim 1000, max 2000), held
-  between messages; brake commands are scaled by the vehicle's ``brakes.max_deflection`` and
+  ``ppg-sitl run`` sets them, ``(pwm - trim) / (max - trim)`` with trim 1000, max 2000),
+  interpolated linearly between messages; brake commands are scaled by the vehicle's ``brakes.max_deflection`` and
   replayed through its servo slew rate.
 
 Times come from the messages' own ``time_usec`` / ``time_boot_ms`` (simulated time), not
@@ -38,6 +39,26 @@ def _servo(pwm: float) -> float:
     return min(max((pwm - SERVO_TRIM) / (SERVO_MAX - SERVO_TRIM), 0.0), 1.0)
 
 
+#: the first IMU row carries no other message (see read_tlog)
+FIRST_ROW_IMU_ONLY = True
+#: the longest tlog-stamp step an untimed message is placed by after the last timed one, s
+UNTIMED_MAX_S = 1.0
+#: SERVO_OUTPUT_RAW between its messages: interpolated linearly (the autopilot's commands change
+#: between the reports; holding each report until the next delays the inputs by half a period)
+SERVO_INTERPOLATE = True
+
+
+def _untimed(last_t: float, last_stamp, m) -> float:
+    """Time of a message without its own (VFR_HUD): the last timed message's time plus the tlog
+    stamps' step since it, when that is short and forward (a report made a little after the last
+    timed one, as ``ppg-sitl run`` writes VFR_HUD beside SERVO_OUTPUT_RAW), else that time."""
+    stamp = getattr(m, "_timestamp", None)
+    if last_stamp is None or stamp is None:
+        return last_t
+    d = float(stamp) - float(last_stamp)
+    return last_t + d if 0.0 <= d <= UNTIMED_MAX_S else last_t
+
+
 def read_tlog(path: str | Path, vehicle=None) -> Log:
     from pymavlink import mavutil
 
@@ -51,7 +72,7 @@ def read_tlog(path: str | Path, vehicle=None) -> Log:
         raise LogError(f"{src}: not readable as a tlog: {exc}") from None
     imu = {"HIGHRES_IMU": [], "SCALED_IMU": [], "RAW_IMU": []}
     att, gpi, gps, hud, servo = [], [], [], [], []
-    last_t = None
+    last_t = last_stamp = None
     count = 0
     while True:
         try:
@@ -83,11 +104,11 @@ def read_tlog(path: str | Path, vehicle=None) -> Log:
                 gps.append((t, m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3))
         elif typ == "VFR_HUD":
             if last_t is not None:
-                hud.append((last_t, m.airspeed))
+                hud.append((_untimed(last_t, last_stamp, m), m.airspeed))
         elif typ == "SERVO_OUTPUT_RAW":
             servo.append((t, _servo(m.servo1_raw), _servo(m.servo2_raw), _servo(m.servo3_raw), count))
         if t is not None:
-            last_t = t
+            last_t, last_stamp = t, getattr(m, "_timestamp", None)
     kind = next((k for k in ("HIGHRES_IMU", "SCALED_IMU", "RAW_IMU") if imu[k]), None)
     if kind is None:
         raise LogError(f"{src}: no HIGHRES_IMU, SCALED_IMU or RAW_IMU message: the IMU is required")
@@ -120,6 +141,13 @@ def read_tlog(path: str | Path, vehicle=None) -> Log:
             out[j][idx[ok]] = R[ok, c]
         return out
 
+    if FIRST_ROW_IMU_ONLY and n > 1:
+        # nothing but the IMU on the first row: a simulator's first reports precede its first
+        # step (`ppg-sitl run`: GLOBAL_POSITION_INT still shows the still-air trim velocity when
+        # a wind is set by a parameter at start; that one sample pulled the fitted wind ~0.1 m/s
+        # towards zero)
+        for rows in (att, gpi, gps, hud):
+            rows[:] = [r for r in rows if r[0] > t[0]]
     ch = {}
     ch["gyro_x"], ch["gyro_y"], ch["gyro_z"] = I[:, 1], I[:, 2], I[:, 3]
     ch["acc_x"], ch["acc_y"], ch["acc_z"] = I[:, 4], I[:, 5], I[:, 6]
@@ -149,7 +177,13 @@ def read_tlog(path: str | Path, vehicle=None) -> Log:
         j = j[first:]
         n = len(t)
     max_defl = vehicle.brakes.max_deflection if vehicle is not None else 0.25
-    inputs = np.column_stack([S[j, 3], S[j, 1] * max_defl, S[j, 2] * max_defl])
+    if SERVO_INTERPOLATE and len(S) > 1:
+        St = S[:, 0]
+        keep = np.concatenate([np.diff(St) > 0, [True]])  # (a repeated time: the later report)
+        u = [np.interp(t, St[keep], S[keep, c]) for c in (1, 2, 3)]
+    else:
+        u = [S[j, c] for c in (1, 2, 3)]
+    inputs = np.column_stack([u[2], u[0] * max_defl, u[1] * max_defl])
     log = validate(t - t[0], inputs, True, ch, src, lambda i: f"{kind} message {int(I[i, 7])}")
     log.alt0_m = float(alt0)
     log.brake_rate = float(vehicle.brakes.rate_per_s) if vehicle is not None else 1.0
