@@ -10,6 +10,7 @@ radius held within 10 %.
 from __future__ import annotations
 
 import collections
+import itertools
 import math
 import os
 import socket
@@ -99,6 +100,7 @@ class Watcher:
         self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)  # --speedup max
         self.msgs: collections.deque = collections.deque(maxlen=200000)
         self.sim_s = -math.inf
+        self.appended = 0  #: messages ever appended to msgs
         self._cond = threading.Condition()
         self._stop = False
         threading.Thread(target=self._read, daemon=True).start()
@@ -126,21 +128,27 @@ class Watcher:
             if m is None or m.get_srcSystem() != self.sysid:
                 continue
             typ = m.get_type()
+            if typ not in keep:
+                continue
             with self._cond:
                 if typ == "HIL_STATE_QUATERNION":
                     self.sim_s = m.time_usec * 1e-6
-                if typ in keep:
-                    self.msgs.append((self.sim_s, m))
-                self._cond.notify_all()
+                self.msgs.append((self.sim_s, m))
+                self.appended += 1
+                self._cond.notify_all()  # (only for what is kept: a waiter wakes less often)
 
     def wait(self, typ: str, timeout: float, cond=None, since: float = -math.inf):
         """The first ``typ`` at simulated time >= ``since`` satisfying ``cond`` (wall timeout)."""
         deadline = time.monotonic() + timeout
+        seen = 0  # entries looked at already: each wake-up scans only the new ones (a full scan
+        # per wake-up, under the lock, starved the reader at --speedup max on a loaded machine)
         with self._cond:
             while True:
-                for s, m in self.msgs:
+                dropped = self.appended - len(self.msgs)  # (maxlen dropped the oldest)
+                for s, m in itertools.islice(self.msgs, max(0, seen - dropped), None):
                     if s >= since and m.get_type() == typ and (cond is None or cond(m)):
                         return s, m
+                seen = self.appended
                 left = deadline - time.monotonic()
                 if left <= 0:
                     return None

@@ -78,10 +78,17 @@ class QgcLike:
         return None
 
     def drain(self, max_s: float = 10.0) -> None:
-        """Read what queued while the test watched another link (a timeout, not a threshold)."""
+        """Discard what queued while the test watched another link: raw datagrams, unparsed.
+        (Parsing each one never caught up with the flood at --speedup max: every command spent
+        all of ``max_s`` here, while the vehicle flew on for minutes of simulated time.)"""
         deadline = time.monotonic() + max_s
-        while time.monotonic() < deadline and self.conn.recv_match(blocking=False) is not None:
-            pass
+        while time.monotonic() < deadline:
+            try:
+                self.conn.port.recv(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:  # (an ICMP error from an earlier send)
+                break
 
     def cmd(self, command: int, *p: float, timeout: float = 5.0, tries: int = 4):
         """COMMAND_LONG, resent with an incremented confirmation until ACKed, as QGC does."""
