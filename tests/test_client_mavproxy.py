@@ -224,7 +224,9 @@ def rig(tmp_path_factory):
     vlog = open(work / "vehicle.log", "w")  # noqa: SIM115
     vehicle = subprocess.Popen(
         [sys.executable, "-m", "ppg_sitl.cli", "run", "--no-autopilot", "--gcs-port", str(gcs_port),
-         "--api-port", str(api_port), "--log-dir", str(work), "--speedup", "1", "--seed", "1"],
+         "--api-port", str(api_port), "--log-dir", str(work), "--speedup", "1", "--seed", "1",
+         # a wind change blends in over 5 s (default 15 s: the wind test waited for it in real time)
+         "--param", "SIM_WIND_RAMP=5"],
         stdout=vlog, stderr=subprocess.STDOUT, cwd=work)
     # MAVProxy says "link 1 down" when its link has been silent for 5 s, also before the first
     # packet: start it once the vehicle is up (a cold numba cache or a loaded machine can make

@@ -202,7 +202,7 @@ def session(tmp_path_factory):
     home = ",".join(f"{x:g}" for x in HOME)
     with SitlVehicle("--api-port", str(port), "--home", home, "--start-agl", f"{START_AGL:g}",
                      "--speedup", "1", "--seed", "1", log_dir=str(work)) as v:
-        assert v.wait_heartbeat(30), v.stop()
+        assert v.wait_heartbeat(300), v.stop()  # (a timeout: a cold numba cache, a loaded machine)
         env = dict(os.environ, HOME=str(work))  # nothing written to the user's ~
         t0 = time.monotonic()
         try:
