@@ -9,6 +9,7 @@ import os
 import re
 import shutil
 import sys
+import time
 from pathlib import Path
 
 __version__ = "0.1.0"
@@ -117,6 +118,19 @@ def module_cache_key(module: str) -> str:
 
 
 _dirs: dict[str, str] = {}
+LEGACY_MAX_AGE_S = 7 * 86400.0
+
+
+def _prune_legacy() -> None:
+    """Remove the single-key directories of before (~/.cache/ppg-sitl/numba-HASH, one for all
+    modules) not used for LEGACY_MAX_AGE_S (an older checkout still touches its own)."""
+    try:
+        old = [q for q in _cache_base().parent.glob("numba-*")
+               if time.time() - q.stat().st_mtime > LEGACY_MAX_AGE_S]
+    except OSError:
+        return
+    for q in old:
+        shutil.rmtree(q, ignore_errors=True)
 
 
 def module_cache_dir(module: str) -> str:
@@ -126,6 +140,8 @@ def module_cache_dir(module: str) -> str:
     d = _dirs.get(module)
     if d is not None:
         return d
+    if not _dirs:
+        _prune_legacy()
     top = _cache_base() / module
     p = top / module_cache_key(module)
     p.mkdir(parents=True, exist_ok=True)

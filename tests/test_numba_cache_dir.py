@@ -81,3 +81,14 @@ def test_user_cache_dir_wins(tmp_path):
     assert _run(code, {"NUMBA_CACHE_DIR": mine, "XDG_CACHE_HOME": str(tmp_path)}) == "none"
     assert not (tmp_path / "ppg-sitl").exists()
     assert any(f.endswith(".nbi") for _, _, fs in os.walk(mine) for f in fs)
+
+
+def test_unused_directories_of_the_single_key_layout_are_removed(tmp_path):
+    base = tmp_path / "ppg-sitl"
+    stale, recent = base / "numba-0123456789abcdef", base / "numba-fedcba9876543210"
+    for d in (stale, recent):
+        d.mkdir(parents=True)
+    old = 1e9  # 2001
+    os.utime(stale, (old, old))
+    _run(f"import ppg_sitl; ppg_sitl.module_cache_dir({ISA!r})", {"XDG_CACHE_HOME": str(tmp_path)})
+    assert not stale.exists() and recent.exists()
