@@ -8,10 +8,13 @@ L1 lateral acceleration 2 V_g^2 sin(eta) / L1).  Far off the track (more than
 L1 / sqrt 2) it intercepts the track at 45 degrees (XT_INTERCEPT_RAD).
 The controller holds a heading, so the course wanted is turned into a heading by the wind triangle (crab): with
 airspeed V_a and the wind W, heading = course - asin(W_cross / V_a), W_cross
-the wind component to the right of the course.  Loiter circles: a vector
-field, the tangent plus atan(radial error / L1) inwards, a slow integral of
-the radial error, and a course-rate feed-forward V_g / R (as a heading rate:
-times d(heading)/d(course) of the wind triangle).
+the wind component to the right of the course.  Loiter circles: captured from
+outside along the tangent line (the turn begun LOITER_CAPTURE_S before the
+tangent point); on the circle a vector field, the tangent plus
+atan(radial error / L1) inwards, a slow integral of the radial error, and a
+course-rate feed-forward V_g / R with V_g the wind triangle's ground speed
+along the tangent from a low-passed airspeed (as a heading rate: times
+d(heading)/d(course) of the wind triangle), the course led by LOITER_LAG_S of it.
 
 Wind near or above the airspeed: when the air cannot carry the vehicle along
 the course (|W_cross| >= V_a, or the ground speed along the course would be
