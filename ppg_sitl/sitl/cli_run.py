@@ -50,6 +50,9 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help="no bundled autopilot: actuators from RC, servo outputs or HIL_ACTUATOR_CONTROLS")
     p.add_argument("--disarmed", action="store_true",
                    help="start disarmed: gliding with the motor off until armed (default: armed, LOITER)")
+    p.add_argument("--start-paused", action="store_true",
+                   help="start with the simulated clock at t=0 until parameter SIM_PAUSE is set to 0 "
+                        "(PARAM_SET): the links, parameters, missions and commands are served meanwhile")
     p.add_argument("--autopilot", default="bundled", type=_autopilot_spec,
                    help="autopilot factory MODULE:CALLABLE (default: bundled)")
     p.add_argument("--mav-type", type=ca.byte, default=28, help="HEARTBEAT type (default 28, MAV_TYPE_PARAFOIL)")
@@ -116,6 +119,8 @@ def config_from_args(args):
             raise CliError(f"--signing-key: {exc}") from None
         cfg.signing_allow_unsigned = args.signing_allow_unsigned
     cfg.params = dict(args.param)
+    if getattr(args, "start_paused", False):
+        cfg.params["SIM_PAUSE"] = 1.0
     if args.api_port == 0:
         cfg.api = ("127.0.0.1", 0)  # marker: no API endpoint
     return cfg

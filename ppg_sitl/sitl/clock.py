@@ -9,6 +9,13 @@ With ``speedup = inf`` it runs lock-step as fast as it can (receiving every
 4th step), and every timestamp the vehicle sends is simulated time.  SIGINT
 and SIGTERM end the loop after the step in progress; ``duration_s`` ends it
 at that simulated time.
+
+While the process is paused (parameter SIM_PAUSE = 1, ``run --start-paused``) the loop does no
+step: every PAUSE_POLL_S of wall time it receives and serves what came (parameters, missions,
+commands: the protocols' timers run too) and once a wall second it sends a HEARTBEAT, so the
+simulated clock stays where it is (SYSTEM_TIME, time_boot_ms, time_usec do not move) until
+SIM_PAUSE is set to 0.  The first step after the release is the step the clock stood at; in real
+time its deadline is re-anchored to the release.
 """
 
 from __future__ import annotations
@@ -25,6 +32,8 @@ log = logging.getLogger("ppg_sitl.sitl.process")
 
 LATE_S = 0.002  #: a step later than this past its deadline is a deadline miss
 REPORT_EVERY_S = 10.0  #: deadline misses are reported at most this often (simulated s)
+PAUSE_POLL_S = 0.005  #: while paused: the receive / protocol-timer period (wall)
+PAUSE_HEARTBEAT_S = 1.0  #: while paused: a HEARTBEAT this often (wall)
 
 
 class RunLoop:
@@ -73,6 +82,10 @@ class RunLoop:
         wall0 = perf()
         try:
             while not stop["flag"]:
+                if p.paused:
+                    self._paused(stop)
+                    wall0 = perf() - p.k * period  # released: deadlines from now on
+                    continue
                 if end_k is not None and p.k >= end_k:
                     break
                 if realtime:
@@ -105,6 +118,23 @@ class RunLoop:
                 signal.signal(s, h)
             p.close()
         return 0
+
+    def _paused(self, stop: dict) -> None:
+        """Serve the links on the wall clock, without a step, until released (or stopped)."""
+        p = self.p
+        mono = time.monotonic
+        next_hb = 0.0
+        while p.paused and not stop["flag"]:
+            now = mono()
+            if now >= next_hb:
+                next_hb = now + PAUSE_HEARTBEAT_S
+                p.send_now(M.MAVLINK_MSG_ID_HEARTBEAT)
+            p.poll_inputs()
+            p.stepper.services()
+            if p.logs.tlog is not None:
+                p.logs.flush(now)
+            if p.paused:
+                time.sleep(PAUSE_POLL_S)
 
     def _report_misses(self) -> None:
         """Every 10 s: late steps go to the log; more than 1 % late also to the GCS."""

@@ -92,6 +92,8 @@ class VehicleProcess:
         self.origin = tuple(sim.home)  #: the simulation's NED origin (its home)
         self.epoch0 = time.time()
         self.armed = False
+        self.paused = False  #: SIM_PAUSE: the clock stands still (no step); the links are served
+        self._started = False
         self._truth = None
 
         self.counts = {"other_system": 0, "bad_packets": 0, "received": 0, "rejected_inputs": 0,
@@ -256,6 +258,18 @@ class VehicleProcess:
     def _param_note(self, text: str) -> None:
         self.event(text, M.MAV_SEVERITY_WARNING)
 
+    def set_paused(self, paused: bool) -> None:
+        """SIM_PAUSE: hold the simulated clock where it is (no physics step, no autopilot update;
+        heartbeats, parameters, missions and commands are served on the wall clock), or release
+        it.  The run loop steps from where it stopped."""
+        paused = bool(paused)
+        if paused == self.paused:
+            return
+        self.paused = paused
+        if self._started:
+            self.event(f"Simulation {'paused' if paused else 'running'} at t={self.t:.3f} s",
+                       M.MAV_SEVERITY_NOTICE)
+
     def set_gps_rate(self, hz: float) -> None:
         self.sensing.set_gps_rate(hz)
 
@@ -273,6 +287,7 @@ class VehicleProcess:
         """The samples at t = 0 and the first telemetry (``run`` does this before its clock)."""
         self.stepper.start()
         self.stepper.telemetry()
+        self._started = True
 
     def step(self) -> None:
         """One process step (see :mod:`ppg_sitl.sitl.vehicle_step`)."""

@@ -126,6 +126,11 @@ def build_param_defs(p) -> list[ParamDef]:
     flag("SIM_BATT_FAIL", "1: battery fails (no power)", lambda b: setattr(act.battery, "failed", b))
     flag("SIM_RC_FAIL", "1: every RC/joystick input is lost", lambda b: setattr(cfg, "rc_fail", b))
 
+    # -- the clock ----------------------------------------------------------------
+    flag("SIM_PAUSE", "1: the simulated clock stands still (no physics or autopilot step; heartbeats, "
+         "parameters, missions and commands served on the wall clock); 0: it runs",
+         lambda b: p.set_paused(b))
+
     # -- identity ---------------------------------------------------------------
     add("MAV_TYPE", p.mav_type, 0, 255, "HEARTBEAT type (28 = PARAFOIL)",
         lambda x: setattr(p, "mav_type", int(x)), integer=True)
