@@ -521,12 +521,15 @@ class Autopilot:
         return M.MAV_RESULT_ACCEPTED
 
     def _inbox(self, msgs) -> None:
+        # only the messages it acts on replan: a GCS heartbeat (1 Hz on the wall clock) arriving at
+        # a load-dependent simulated time must not move the guidance steps (same seed, same flight)
         for m in msgs:
-            self._replan = True
             typ = m.get_type()
             if typ == "SET_POSITION_TARGET_GLOBAL_INT":
+                self._replan = True
                 self._position_target(m)
             elif typ == "MISSION_SET_CURRENT":
+                self._replan = True
                 self._set_current(float(m.seq))
 
     def _position_target(self, m) -> None:
