@@ -224,6 +224,21 @@ class GcsLink:
                 return ack
         return None
 
+    def param_set(self, name: str, value: float, timeout: float = 1.5, tries: int = 3,
+                  idle: Callable | None = None):
+        """PARAM_SET (REAL32) with re-sends; the PARAM_VALUE echo of ``name`` or None."""
+        pid = name.encode()
+        for _ in range(tries):
+            self._queue.clear()
+            self.send(M.MAVLink_param_set_message(self.sysid, 1, pid, float(value),
+                                                  M.MAV_PARAM_TYPE_REAL32))
+            m = self.wait("PARAM_VALUE", timeout, idle=idle,
+                          cond=lambda m: (m.param_id.decode(errors="replace") if isinstance(m.param_id, bytes)
+                                          else m.param_id).rstrip("\0") == name)
+            if m is not None:
+                return m
+        return None
+
     def upload_mission(self, items: list[Item], mission_type: int = 0, timeout: float = 20.0,
                        idle: Callable | None = None) -> int:
         """MISSION_COUNT, then MISSION_ITEM_INT for each MISSION_REQUEST_INT (or the old

@@ -41,6 +41,9 @@ class Recorder:
         self.current: list[tuple[float, int]] = []  #: MISSION_CURRENT changes (t, seq)
         self.mission_state = 0
         self.complete_text_t = None  #: when the vehicle said "Mission complete" (after AUTO)
+        self.complete_state_t = None  #: when MISSION_CURRENT first said MISSION_STATE_COMPLETE
+        self.landed_t = None  #: when EXTENDED_SYS_STATE first said on the ground
+        self.battery: list[tuple[float, float]] = []  #: t, BATTERY_STATUS.current_consumed
         self.texts: list[tuple[float, int, str]] = []
         self.modes: list[tuple[float, int, bool]] = []  #: (t, custom_mode, armed) changes
         self.home = None  #: lat, lon, alt MSL from HOME_POSITION
@@ -49,6 +52,7 @@ class Recorder:
         self.uploaded_t = None
         self.auto_t = None
         self.scenario_t0 = None
+        self.released_t = None  #: when fly released the vehicle's held clock (SIM_PAUSE 0)
         self.arm_result = None
         self.auto_result = None
         self.completed = False
@@ -102,6 +106,7 @@ class Recorder:
             if self.consumed_mAh0 is None:
                 self.consumed_mAh0 = float(m.current_consumed)
             self.consumed_mAh = float(m.current_consumed) - self.consumed_mAh0
+            self.battery.append((self.t, float(m.current_consumed)))
         elif typ == "MISSION_ITEM_REACHED":
             self.reached.append((self.t, int(m.seq)))
         elif typ == "MISSION_CURRENT":
@@ -109,6 +114,9 @@ class Recorder:
             if not self.current or self.current[-1][1] != seq:
                 self.current.append((self.t, seq))
             self.mission_state = int(getattr(m, "mission_state", 0) or 0)
+            if (self.mission_state == M.MISSION_STATE_COMPLETE and self.auto_t is not None
+                    and self.complete_state_t is None):
+                self.complete_state_t = self.t
         elif typ == "HEARTBEAT":
             armed = bool(m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
             if not self.modes or self.modes[-1][1:] != (m.custom_mode, armed):
@@ -123,6 +131,8 @@ class Recorder:
                 self.complete_text_t = self.t
         elif typ == "EXTENDED_SYS_STATE":
             self.landed = m.landed_state == M.MAV_LANDED_STATE_ON_GROUND
+            if self.landed and self.landed_t is None:
+                self.landed_t = self.t
         elif typ == "HOME_POSITION":
             self.home = (m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3)
 
@@ -155,6 +165,43 @@ class Recorder:
         # vehicle says the mission is complete (MISSION_CURRENT.mission_state or STATUSTEXT)
         last = next(it for it in self.items if it.seq == self._nav_seqs[-1])
         return last.command not in (M.MAV_CMD_NAV_LOITER_TURNS, M.MAV_CMD_NAV_LOITER_TIME)
+
+    def completion_t(self) -> float | None:
+        """The simulated time of the event that completed the mission (None: not complete): the
+        flight's end is then taken from the vehicle's clock, not from when the client noticed."""
+        if not self.is_complete():
+            return None
+        sc = self.mission.scenario
+        if sc is not None:
+            return self.scenario_t0 + sc["duration_s"]
+        times = [t for t in (self.complete_state_t, self.complete_text_t) if t is not None]
+        last = self._nav_seqs[-1] if self._nav_seqs else None
+        times += [t for t, s in self.reached if s == last]
+        return min(times) if times else self.t
+
+    def truncate(self, t_end: float) -> None:
+        """Forget what was recorded after simulated time ``t_end`` (at --speedup max the vehicle
+        flies on while the client notices the end: by how much depends on the machine's load)."""
+        def cut(rows):
+            return [r for r in rows if r[0] <= t_end + 1e-9]
+
+        self.states = cut(self.states)
+        self.actuators = cut(self.actuators)
+        self.power = cut(self.power)
+        self.reached = cut(self.reached)
+        self.current = cut(self.current)
+        self.texts = cut(self.texts)
+        self.modes = cut(self.modes)
+        self.battery = cut(self.battery)
+        self.last = self.states[-1] if self.states else None
+        self.t = min(self.t, t_end)
+        e = 0.0
+        for (t0, v0, i0), (t1, v1, i1) in zip(self.power, self.power[1:]):
+            if t1 > t0:
+                e += 0.5 * (v0 * i0 + v1 * i1) * (t1 - t0) / 3600.0
+        self.energy_Wh = e
+        if self.battery:
+            self.consumed_mAh = self.battery[-1][1] - self.battery[0][1]
 
     def progress_line(self) -> str:
         import time

@@ -58,6 +58,11 @@ LOITER_SETTLE_S = 20.0
 STALE_CURRENT_S = 1.5  #: a MISSION_CURRENT naming an earlier item this soon after a switch is stale
 
 
+#: the report's fields that depend on the wall clock (machine, load): with the same seed and
+#: inputs, two reports of a mission flown from a held clock differ only in these
+REPORT_WALL_FIELDS = ("wall_time_s", "flight_wall_s", "speedup_achieved", "link")
+
+
 @dataclass
 class Report:
     mission: str

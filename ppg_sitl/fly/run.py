@@ -7,6 +7,13 @@ kills that group whatever happens (normal end, exception, KeyboardInterrupt,
 interpreter exit via atexit, and on Linux the parent's death via
 PR_SET_PDEATHSIG).  The vehicle is also started with ``--duration`` beyond the
 flight's simulated time limit (by SETUP_SLACK_SIM_S), so it stops by itself in any case.
+
+Same seed, same inputs, same flight: a mission (not the step scenario, not a disarmed start) is
+flown from a vehicle started with ``--start-paused``.  Its clock stands at t = 0 while the
+mission is uploaded, the vehicle armed and switched to AUTO (each answered); then fly sets
+SIM_PAUSE to 0, so AUTO takes effect at simulated t = 0+ whatever the machine's load, and the
+record ends at the simulated time of the completing event (plus ``linger_s``) or the limit, not
+when the client noticed it.  The report then differs between runs only in REPORT_WALL_FIELDS.
 """
 
 from __future__ import annotations
@@ -216,6 +223,12 @@ def fly(mission, *, speedup: float = math.inf, params: dict | None = None, seed:
         args += ["--start-agl", f"{m.start_agl_m:g}"]
     if m.disarmed_start and _has_run_option("--disarmed"):
         args.append("--disarmed")
+    # the clock held at t = 0 until upload, arm and AUTO are answered (an armed start: a disarmed
+    # one is armed only once its estimate converges, which needs the clock to run)
+    paused = (autopilot and m.scenario is None and not m.disarmed_start
+              and _has_run_option("--start-paused"))
+    if paused:
+        args.append("--start-paused")
     if want_truth:
         args.append("--truth-log")
     if not autopilot:
@@ -229,7 +242,7 @@ def fly(mission, *, speedup: float = math.inf, params: dict | None = None, seed:
     say = progress or (lambda s: None)
     try:
         run = VehicleRun(args, work / "vehicle.log")
-        _fly_loop(m, run, link, rec, sim_limit, wall_limit, say)
+        _fly_loop(m, run, link, rec, sim_limit, wall_limit, say, paused=paused)
     except BaseException:
         if tmp is not None:  # the caller sees the error; the vehicle log is not kept
             if run is not None:
@@ -259,7 +272,7 @@ def fly(mission, *, speedup: float = math.inf, params: dict | None = None, seed:
 
 
 def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_limit: float,
-              wall_limit: float, say: Callable[[str], None]) -> None:
+              wall_limit: float, say: Callable[[str], None], paused: bool = False) -> None:
     t_up = time.monotonic() + STARTUP_WALL_S
 
     def check_alive():
@@ -276,7 +289,7 @@ def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_lim
     # cold cache: compiles, for a minute) the estimator's kernels; requests sent during that
     # stall would be answered late and all at once
     t_first = rec.t
-    while rec.t < t_first + 1.0:
+    while not paused and rec.t < t_first + 1.0:
         check_alive()
         if time.monotonic() > t_up:
             raise FlyError(f"the vehicle's clock did not move in {STARTUP_WALL_S:.0f} s")
@@ -319,14 +332,26 @@ def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_lim
     rec.uploaded_t = rec.t
     say(f"uploaded {len(items)} items at t={rec.t:.1f} s")
 
+    def release():
+        """SIM_PAUSE 0: the vehicle's clock runs from where it stood."""
+        nonlocal paused
+        if not paused:
+            return
+        pv = link.param_set("SIM_PAUSE", 0.0, idle=check_alive)
+        if pv is None or pv.param_value != 0.0:
+            raise FlyError("the vehicle did not release its clock (SIM_PAUSE 0 unanswered)")
+        paused = False
+        rec.released_t = rec.t
+
     # 3. arm, then AUTO (DO_SET_MODE in PX4's layout; MISSION_START if refused)
-    _arm(link, rec, check_alive, say)
+    _arm(link, rec, check_alive, say, release=release)
     ack = link.command_long(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                             PX4_MAIN_AUTO, PX4_AUTO_MISSION, idle=check_alive)
     if ack is None or ack.result != M.MAV_RESULT_ACCEPTED:
         ack = link.command_long(M.MAV_CMD_MISSION_START, 0, 0, idle=check_alive)
     rec.auto_result = None if ack is None else int(ack.result)
     rec.auto_t = rec.t
+    release()
     say(f"arm {_result_name(rec.arm_result)}, auto {_result_name(rec.auto_result)} at t={rec.t:.1f} s")
     _fly_on(m, run, link, rec, sim_limit, wall_end, say)
 
@@ -373,33 +398,42 @@ def _fly_on(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_limit
             rec.end_reason = rec.failed_text
             break
         if done_t is None and rec.is_complete():
-            done_t = rec.t
+            done_t = rec.completion_t()
         if done_t is not None and rec.t >= done_t + m.linger_s:
             rec.completed = True
             rec.end_reason = "mission complete"
+            rec.truncate(done_t + m.linger_s)
             break
         if rec.t - (rec.auto_t or 0.0) > sim_limit:
             rec.end_reason = f"timeout: {sim_limit:.0f} s simulated"
+            rec.truncate((rec.auto_t or 0.0) + sim_limit)
             break
         if now > wall_end:
             rec.end_reason = f"timeout: {wall_limit:.0f} s wall"
             break
         if rec.landed and done_t is None:
             rec.end_reason = "landed before the mission completed"
+            rec.truncate(rec.landed_t if rec.landed_t is not None else rec.t)
             break
     rec.end_wall = time.monotonic()
     say(rec.progress_line() + f"  -> {rec.end_reason}")
 
 
-def _arm(link: GcsLink, rec: Recorder, check_alive, say, wait_sim_s: float = ARM_WAIT_S) -> None:
+def _arm(link: GcsLink, rec: Recorder, check_alive, say, wait_sim_s: float = ARM_WAIT_S,
+         release: Callable[[], None] | None = None) -> None:
     """Arm as an operator would: again once a simulated second while it is refused (the arming
-    checks wait for a GPS fix and the estimator), for up to ``wait_sim_s``."""
+    checks wait for a GPS fix and the estimator), for up to ``wait_sim_s``.  Refused while the
+    vehicle's clock is held: ``release`` it first (the flight then depends on the load)."""
     t_end = rec.t + wait_sim_s
     while True:
         ack = link.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, idle=check_alive)
         rec.arm_result = None if ack is None else int(ack.result)
         if rec.arm_result == M.MAV_RESULT_ACCEPTED or rec.arm_result == M.MAV_RESULT_UNSUPPORTED:
             return
+        if release is not None:
+            say("arming refused at t=0: releasing the clock (this flight is not load-independent)")
+            release()
+            release = None
         if rec.t >= t_end:
             say(f"arming refused for {wait_sim_s:.0f} s: {'; '.join(link.statustexts[-2:])}")
             return
