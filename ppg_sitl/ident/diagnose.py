@@ -532,12 +532,40 @@ def _combine(data: _Data, model, effs, problems, best: Candidate, best_effect, b
         fit_batch([jp], _evaluate_factory(data, [joint], data.train), max_iter=max_iter,
                   inflation=stats.inflation)
         (jc,), jres = _judge(data, model, [joint], [jp], ref_ch, k_ln, new_k=len(add.params))
-        if not jc.strong:
-            summaries[-1][0]["note"] = "not kept: the joint fit does not hold it"
+        # (the joint gain need not land in the added effect's channels: refitted together, the
+        # causes before it shed the bias it left in them; the conditional fit showed where it acts)
+        if not (jc.score > SCORE_MIN and jc.significance > SIG_MIN):
+            summaries[-1][0]["note"] = (f"not kept: the joint fit does not hold it (score {jc.score:.4g}, "
+                                        f"significance {jc.significance:.3g}, signature "
+                                        f"{jc.signature_share:.2f})")
             break
         chosen.append(add)
         stack, x_chosen = _Stack(list(chosen)), np.asarray(jc.x, float)
         cand, (res, outs) = jc, jres[joint.name]
+    # backward check: a cause named early (on the strength of what a later one explains better)
+    # must still earn its place on top of the others, refitted without it
+    while len(chosen) > 1:
+        xs = dict(zip([e.name for e in chosen], stack.split(x_chosen)))
+        drops = [[e for e in chosen if e is not d] for d in chosen]
+        stacks = [_Stack(o) for o in drops]
+        probs = [_problem(st, model, np.concatenate([xs[e.name] for e in o])) for st, o in zip(stacks, drops)]
+        fit_batch(probs, _evaluate_factory(data, stacks, data.train), max_iter=min(max_iter, STAGE2_ITER),
+                  inflation=stats.inflation)
+        cs, rb = _judge(data, model, stacks, probs, cand.J_held_ch, k_ln)
+        worst = None
+        for d, c in zip(chosen, cs):
+            k = len(d.params)
+            ev = (c.J_held - cand.J_held) / max(c.inflation, cand.inflation, 1.0) - k * k_ln
+            if ev <= SCORE_MIN and (worst is None or ev < worst[0]):
+                worst = (ev, d, c)
+        if worst is None:
+            break
+        ev, d, c = worst
+        summaries.append([{"name": d.name, "dropped": True, "evidence_on_top_of_the_others": float(ev)}])
+        i = chosen.index(d)
+        chosen = chosen[:i] + chosen[i + 1:]
+        stack, x_chosen = _Stack(list(chosen)), np.asarray(c.x, float)
+        cand, (res, outs) = c, rb[c.name]
     return cand, stack, summaries, (res, outs)
 
 
@@ -578,7 +606,7 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
     k_ln = math.log(max(n_held, 2))
     cands, res_by = _judge(data, model, effs, problems, J0_ch, k_ln)
     cands.sort(key=lambda c: -c.score)
-    cause, separating, twin_names = "none", "", []
+    cause, separating, twin_names, combo = "none", "", [], None
     best = cands[0] if cands and cands[0].strong else None
     if cands and not cands[0].strong and cands[0].score > SCORE_MIN:
         c = cands[0]
@@ -591,7 +619,16 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
         twins = [c for c in cands if c is not best and c.score > SCORE_MIN
                  and (c.J_held - best.J_held) / max(c.inflation, best.inflation)
                  < SCORE_MIN + k_ln * (len(c.x) + len(best.x))]
+        combo = None
         if twins:
+            # two effects that are both present each explain part of the data: then one earns its
+            # place on top of the other (forward selection), which look-alikes do not
+            by_name = {e.name: e for e in effs}
+            combo = _combine(data, model, effs, problems, best, by_name[best.name], res_by[best.name],
+                             k_ln, max_iter, first)
+            if not {c.name for c in twins} & {e.name for e in combo[1].effects}:
+                combo = None
+        if twins and combo is None:
             cause = "ambiguous"
             twin_names = [best.name] + [c.name for c in twins]
             names = ", ".join([best.name] + [c.name for c in twins])
@@ -627,10 +664,13 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
     show, show_effect, causes, stage2 = None, None, [], []
     if cause not in ("none", "ambiguous", "turbulence") and best is not None:
         by_name = {e.name: e for e in effs}
-        show, show_effect, stage2, more = _combine(data, model, effs, problems, best, by_name[best.name],
-                                                   res_by[best.name], k_ln, max_iter, first)
+        if combo is None:
+            combo = _combine(data, model, effs, problems, best, by_name[best.name], res_by[best.name],
+                             k_ln, max_iter, first)
+        show, show_effect, stage2, more = combo
         res_by[show.name] = more
         causes = [e.name for e in show_effect.effects]
+        cause = causes[0]  # (the backward check may have dropped the first named)
         if len(causes) > 1:
             notes.append(f"combined causes: {' + '.join(causes)} (each added effect earned its place on "
                          "the held-out data on top of those before it; fitted jointly)")
