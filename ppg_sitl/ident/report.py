@@ -110,7 +110,8 @@ def write_report(d, out_dir: str | Path, source: str = "") -> Path:
     _plot_series(out / "responses.png", d, fast + slow)
     _plot_spectra(out / "spectra.png", d, fast)
     L = [f"# Diagnosis{(' of ' + source) if source else ''}", "",
-         f"**Cause: `{d.cause}`**", ""]
+         f"**Cause: `{d.cause}`**" + (f" (combined causes: {', '.join(f'`{c}`' for c in d.causes)})"
+                                      if len(d.causes) > 1 else ""), ""]
     if d.parameters:
         L += ["| parameter | value | 1 sigma |", "|---|---|---|"]
         L += [f"| {k} | {_fmt(v['value'], 6)} | {_fmt(v['sigma'], 2)} |" for k, v in d.parameters.items()]
