@@ -8,12 +8,14 @@ interpreter exit via atexit, and on Linux the parent's death via
 PR_SET_PDEATHSIG).  The vehicle is also started with ``--duration`` beyond the
 flight's simulated time limit (by SETUP_SLACK_SIM_S), so it stops by itself in any case.
 
-Same seed, same inputs, same flight: a mission (not the step scenario, not a disarmed start) is
-flown from a vehicle started with ``--start-paused``.  Its clock stands at t = 0 while the
-mission is uploaded, the vehicle armed and switched to AUTO (each answered); then fly sets
-SIM_PAUSE to 0, so AUTO takes effect at simulated t = 0+ whatever the machine's load, and the
-record ends at the simulated time of the completing event (plus ``linger_s``) or the limit, not
-when the client noticed it.  The report then differs between runs only in REPORT_WALL_FIELDS.
+Same seed, same inputs, same flight: the vehicle is started with ``--start-paused``.  Its clock
+stands at t = 0 while the mission is uploaded, the vehicle armed and switched to AUTO (each
+answered); then fly sets SIM_PAUSE to 0, so AUTO takes effect at simulated t = 0+ whatever the
+machine's load.  What must happen later in simulated time (the step scenario's settle, arming
+again once a simulated second while the estimator converges) is reached by running the held
+clock to that time (SIM_PAUSE_AT, see :class:`HeldClock`).  The record ends at the simulated
+time of the completing event (plus ``linger_s``) or the limit, not when the client noticed it.
+The report then differs between runs only in REPORT_WALL_FIELDS.
 """
 
 from __future__ import annotations
@@ -223,10 +225,8 @@ def fly(mission, *, speedup: float = math.inf, params: dict | None = None, seed:
         args += ["--start-agl", f"{m.start_agl_m:g}"]
     if m.disarmed_start and _has_run_option("--disarmed"):
         args.append("--disarmed")
-    # the clock held at t = 0 until upload, arm and AUTO are answered (an armed start: a disarmed
-    # one is armed only once its estimate converges, which needs the clock to run)
-    paused = (autopilot and m.scenario is None and not m.disarmed_start
-              and _has_run_option("--start-paused"))
+    # the clock held at t = 0 until upload, arm and AUTO are answered
+    paused = _has_run_option("--start-paused")
     if paused:
         args.append("--start-paused")
     if want_truth:
@@ -271,6 +271,47 @@ def fly(mission, *, speedup: float = math.inf, params: dict | None = None, seed:
     return report
 
 
+class HeldClock:
+    """The vehicle's clock while fly holds it (``run --start-paused``): ``run_to(t)`` lets it run
+    to simulated time ``t`` exactly and hold again (SIM_PAUSE_AT t, SIM_PAUSE 0, then the
+    vehicle's own PARAM_VALUE SIM_PAUSE 1); ``release()`` lets it run on.  Each PARAM_SET is sent
+    once (loopback UDP) with a long wait: a second SIM_PAUSE 0 could release a clock that had
+    already held itself.  Without a held clock (``held=False``) both do nothing."""
+
+    def __init__(self, link: GcsLink, rec: Recorder, check_alive, held: bool):
+        self.link, self.rec, self.check_alive = link, rec, check_alive
+        self.held = held
+        self.t = 0.0  #: the simulated time it holds at
+
+    def _set(self, name: str, value: float) -> None:
+        pv = self.link.param_set(name, value, timeout=STARTUP_WALL_S, tries=1, idle=self.check_alive)
+        if pv is None or pv.param_value != value:
+            raise FlyError(f"the vehicle did not take {name} = {value:g}")
+
+    def run_to(self, t: float) -> None:
+        if not self.held:
+            return
+        self._set("SIM_PAUSE_AT", t)
+        self._set("SIM_PAUSE", 0.0)
+        m = self.link.wait("PARAM_VALUE", STARTUP_WALL_S, idle=self.check_alive,
+                           cond=lambda m: _param_name(m) == "SIM_PAUSE" and m.param_value == 1.0)
+        if m is None:
+            raise FlyError(f"the vehicle's clock did not hold at t={t:g} s")
+        self.t = t
+
+    def release(self) -> None:
+        if not self.held:
+            return
+        self._set("SIM_PAUSE", 0.0)
+        self.held = False
+        self.rec.released_t = self.t
+
+
+def _param_name(m) -> str:
+    pid = m.param_id
+    return (pid.decode(errors="replace") if isinstance(pid, bytes) else str(pid)).rstrip("\0")
+
+
 def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_limit: float,
               wall_limit: float, say: Callable[[str], None], paused: bool = False) -> None:
     t_up = time.monotonic() + STARTUP_WALL_S
@@ -288,6 +329,7 @@ def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_lim
     # the vehicle's clock moving: it is past its first autopilot update, which loads (on a
     # cold cache: compiles, for a minute) the estimator's kernels; requests sent during that
     # stall would be answered late and all at once
+    clock = HeldClock(link, rec, check_alive, paused)
     t_first = rec.t
     while not paused and rec.t < t_first + 1.0:
         check_alive()
@@ -305,17 +347,19 @@ def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_lim
         link.command_long(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_MAIN_MANUAL, 0,
                           idle=check_alive)
         t_go = rec.t + sc["settle_s"]
-        while rec.t < t_go:
+        clock.run_to(t_go)  # held: runs to t_go exactly; else the glide is waited for
+        while rec.t < t_go and not clock.held:
             check_alive()
             link.pump(0.05)
             link.heartbeat()
         # armed before the step's point is placed: arming waits for the estimator (the glide
         # goes on meanwhile), and the point's bearing is taken from where the step starts
-        _arm(link, rec, check_alive, say)
+        _arm(link, rec, check_alive, say, clock=clock)
         lat, lon, alt, _, _, _, yaw = rec.last[1:8]
         items = scenario_items(sc, lat, lon, alt, math.degrees(yaw))
         rec.set_items(items, scenario_t0=None)
-        _scenario_step(link, rec, items, check_alive, say)
+        _scenario_step(link, rec, items, check_alive, say, t_step=clock.t if clock.held else None)
+        clock.release()
         _fly_on(m, run, link, rec, sim_limit, wall_end, say)
         return
     rec.set_items(items)
@@ -332,31 +376,21 @@ def _fly_loop(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_lim
     rec.uploaded_t = rec.t
     say(f"uploaded {len(items)} items at t={rec.t:.1f} s")
 
-    def release():
-        """SIM_PAUSE 0: the vehicle's clock runs from where it stood."""
-        nonlocal paused
-        if not paused:
-            return
-        pv = link.param_set("SIM_PAUSE", 0.0, idle=check_alive)
-        if pv is None or pv.param_value != 0.0:
-            raise FlyError("the vehicle did not release its clock (SIM_PAUSE 0 unanswered)")
-        paused = False
-        rec.released_t = rec.t
-
     # 3. arm, then AUTO (DO_SET_MODE in PX4's layout; MISSION_START if refused)
-    _arm(link, rec, check_alive, say, release=release)
+    _arm(link, rec, check_alive, say, clock=clock)
     ack = link.command_long(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                             PX4_MAIN_AUTO, PX4_AUTO_MISSION, idle=check_alive)
     if ack is None or ack.result != M.MAV_RESULT_ACCEPTED:
         ack = link.command_long(M.MAV_CMD_MISSION_START, 0, 0, idle=check_alive)
     rec.auto_result = None if ack is None else int(ack.result)
-    rec.auto_t = rec.t
-    release()
+    rec.auto_t = clock.t if clock.held else rec.t
+    clock.release()
     say(f"arm {_result_name(rec.arm_result)}, auto {_result_name(rec.auto_result)} at t={rec.t:.1f} s")
     _fly_on(m, run, link, rec, sim_limit, wall_end, say)
 
 
-def _scenario_step(link: GcsLink, rec: Recorder, items: list[Item], check_alive, say) -> None:
+def _scenario_step(link: GcsLink, rec: Recorder, items: list[Item], check_alive, say,
+                   t_step: float | None = None) -> None:
     """The paper's step as an operator flies a heading step: DO_CHANGE_SPEED (taken in MANUAL,
     held from the next automatic mode on), then DO_REPOSITION (COMMAND_INT, absolute altitude,
     switching to GUIDED) to the far point on the new heading: GUIDED flies direct-to the point
@@ -370,7 +404,7 @@ def _scenario_step(link: GcsLink, rec: Recorder, items: list[Item], check_alive,
                            float(M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE), 0.0, math.nan,
                            pt.lat_deg, pt.lon_deg, pt.alt_m, idle=check_alive)
     rec.auto_result = None if ack is None else int(ack.result)
-    rec.auto_t = rec.scenario_t0 = rec.t
+    rec.auto_t = rec.scenario_t0 = rec.t if t_step is None else t_step
     say(f"arm {_result_name(rec.arm_result)}, guided {_result_name(rec.auto_result)} "
         f"at t={rec.t:.1f} s")
 
@@ -420,20 +454,23 @@ def _fly_on(m: Mission, run: VehicleRun, link: GcsLink, rec: Recorder, sim_limit
 
 
 def _arm(link: GcsLink, rec: Recorder, check_alive, say, wait_sim_s: float = ARM_WAIT_S,
-         release: Callable[[], None] | None = None) -> None:
+         clock: HeldClock | None = None) -> None:
     """Arm as an operator would: again once a simulated second while it is refused (the arming
-    checks wait for a GPS fix and the estimator), for up to ``wait_sim_s``.  Refused while the
-    vehicle's clock is held: ``release`` it first (the flight then depends on the load)."""
-    t_end = rec.t + wait_sim_s
+    checks wait for a GPS fix and the estimator), for up to ``wait_sim_s``; with a held
+    ``clock``, by running it one simulated second at a time."""
+    held = clock is not None and clock.held
+    t_end = (clock.t if held else rec.t) + wait_sim_s
     while True:
         ack = link.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, idle=check_alive)
         rec.arm_result = None if ack is None else int(ack.result)
         if rec.arm_result == M.MAV_RESULT_ACCEPTED or rec.arm_result == M.MAV_RESULT_UNSUPPORTED:
             return
-        if release is not None:
-            say("arming refused at t=0: releasing the clock (this flight is not load-independent)")
-            release()
-            release = None
+        if held:
+            if clock.t >= t_end:
+                say(f"arming refused for {wait_sim_s:.0f} s: {'; '.join(link.statustexts[-2:])}")
+                return
+            clock.run_to(clock.t + 1.0)
+            continue
         if rec.t >= t_end:
             say(f"arming refused for {wait_sim_s:.0f} s: {'; '.join(link.statustexts[-2:])}")
             return

@@ -14,7 +14,8 @@ While the process is paused (parameter SIM_PAUSE = 1, ``run --start-paused``) th
 step: every PAUSE_POLL_S of wall time it receives and serves what came (parameters, missions,
 commands: the protocols' timers run too) and once a wall second it sends a HEARTBEAT, so the
 simulated clock stays where it is (SYSTEM_TIME, time_boot_ms, time_usec do not move) until
-SIM_PAUSE is set to 0.  The first step after the release is the step the clock stood at; in real
+SIM_PAUSE is set to 0.  SIM_PAUSE_AT = T holds it when it reaches simulated time T (a script runs
+the clock to T: SIM_PAUSE_AT T, SIM_PAUSE 0, then waits for PARAM_VALUE SIM_PAUSE 1).  The first step after the release is the step the clock stood at; in real
 time its deadline is re-anchored to the release.
 """
 
@@ -82,6 +83,8 @@ class RunLoop:
         wall0 = perf()
         try:
             while not stop["flag"]:
+                if p.t + 1e-9 >= p.pause_at:
+                    p.reach_pause_at()
                 if p.paused:
                     self._paused(stop)
                     wall0 = perf() - p.k * period  # released: deadlines from now on

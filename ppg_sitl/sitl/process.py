@@ -93,6 +93,7 @@ class VehicleProcess:
         self.epoch0 = time.time()
         self.armed = False
         self.paused = False  #: SIM_PAUSE: the clock stands still (no step); the links are served
+        self.pause_at = math.inf  #: SIM_PAUSE_AT: the clock holds itself at this simulated time
         self._started = False
         self._truth = None
 
@@ -269,6 +270,20 @@ class VehicleProcess:
         if self._started:
             self.event(f"Simulation {'paused' if paused else 'running'} at t={self.t:.3f} s",
                        M.MAV_SEVERITY_NOTICE)
+
+    def set_pause_at(self, t: float) -> None:
+        """SIM_PAUSE_AT: hold the clock when it reaches simulated time ``t`` (< 0: never)."""
+        self.pause_at = float(t) if t >= 0 else math.inf
+
+    def reach_pause_at(self) -> None:
+        """The clock reached SIM_PAUSE_AT: SIM_PAUSE becomes 1 and SIM_PAUSE_AT -1, both told to
+        every endpoint (PARAM_VALUE), so a script that ran the clock to a time learns it is there."""
+        self.pause_at = math.inf
+        for name, value in (("SIM_PAUSE_AT", -1.0), ("SIM_PAUSE", 1.0)):
+            if name in self.params:
+                self.params.set(name, value)
+                self.send(self.param_proto.value_msg(self.params.index_of(name)))
+        self.paused = True
 
     def set_gps_rate(self, hz: float) -> None:
         self.sensing.set_gps_rate(hz)

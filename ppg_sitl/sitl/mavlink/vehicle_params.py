@@ -130,6 +130,8 @@ def build_param_defs(p) -> list[ParamDef]:
     flag("SIM_PAUSE", "1: the simulated clock stands still (no physics or autopilot step; heartbeats, "
          "parameters, missions and commands served on the wall clock); 0: it runs",
          lambda b: p.set_paused(b))
+    add("SIM_PAUSE_AT", -1, -1, 1e7, "set >= 0: the clock holds itself (SIM_PAUSE 1, both told) when it "
+        "reaches this simulated time (past: at once); -1: never", lambda x: p.set_pause_at(x), "s")
 
     # -- identity ---------------------------------------------------------------
     add("MAV_TYPE", p.mav_type, 0, 255, "HEARTBEAT type (28 = PARAFOIL)",
