@@ -7,7 +7,8 @@ simulated time that depended on the machine's load, so two runs with one seed fl
 
 Here: two ``fly`` runs of a short mission with one seed, one of them beside a busy process, give
 byte-identical report JSON apart from the wall-clock fields (``REPORT_WALL_FIELDS``); another seed
-differs.  And a paused vehicle answers every protocol while its clock does not move.
+differs.  And a paused vehicle answers every protocol while its clock does not move, and
+SIM_PAUSE_AT runs it to a simulated time exactly.
 """
 
 from __future__ import annotations
@@ -136,9 +137,22 @@ def test_a_paused_vehicle_answers_every_protocol_and_its_clock_stands(tmp_path):
         assert hb is not None and hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
         assert boot_ms(M.MAVLINK_MSG_ID_SYSTEM_TIME, "SYSTEM_TIME") == 0  # still at t = 0
         assert boot_ms(M.MAVLINK_MSG_ID_ATTITUDE, "ATTITUDE") == 0
-        # released: the clock runs
-        mav.param_set_send(v.sysid, 1, b"SIM_PAUSE", 0.0, M.MAV_PARAM_TYPE_REAL32)
-        pv = v.wait("PARAM_VALUE", 5.0, cond=lambda m: _param_id(m) == "SIM_PAUSE")
-        assert pv is not None and pv.param_value == 0.0
-        m = v.wait("ATTITUDE", 60.0, cond=lambda m: m.time_boot_ms > 1000)
+
+        def set_param(name, value):
+            mav.param_set_send(v.sysid, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)
+            pv = v.wait("PARAM_VALUE", 60.0, cond=lambda m: _param_id(m) == name)
+            assert pv is not None and pv.param_value == value, name
+
+        # run to t = 2 s exactly: SIM_PAUSE_AT 2, SIM_PAUSE 0; the vehicle says SIM_PAUSE 1 there
+        set_param("SIM_PAUSE_AT", 2.0)
+        set_param("SIM_PAUSE", 0.0)
+        held = v.wait("PARAM_VALUE", 120.0,
+                      cond=lambda m: _param_id(m) == "SIM_PAUSE" and m.param_value == 1.0)
+        assert held is not None
+        assert boot_ms(M.MAVLINK_MSG_ID_SYSTEM_TIME, "SYSTEM_TIME") == 2000
+        time.sleep(1.0)
+        assert boot_ms(M.MAVLINK_MSG_ID_ATTITUDE, "ATTITUDE") == 2000
+        # released: the clock runs on
+        set_param("SIM_PAUSE", 0.0)
+        m = v.wait("ATTITUDE", 60.0, cond=lambda m: m.time_boot_ms > 3000)
         assert m is not None
