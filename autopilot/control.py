@@ -46,12 +46,12 @@ from ppg_sitl.sitl.mavlink.inputs import ActuatorCommand
 _RHO0 = 1.225
 
 
-#: rad: the heading integrator works only while the reference is within this of the set point
-#: (not slewing) and, while the reference turns, the heading within HDG_LAG_RAD of it (integrating
-#: the lag of a track intercept wound it up: fly box.plan wandered 50 m off its first two legs)
+#: rad: following a set point that itself turns (a loiter's feed-forward turn rate) the heading
+#: integrator works while the reference is within this of the set point: it trims the steady turn
+#: (held all round the circle, the turn ran 15-20 deg ahead).  Otherwise it holds whenever the
+#: reference moves (heading steps, track turns: integrating their lag winds it up; integrating
+#: whenever within this of the set point made fly figure-eight 53-68 m off its legs, was 6)
 HDG_SLEW_RAD = 0.1
-HDG_LAG_RAD = 0.3  #: rad: ... and the heading this far behind a turning reference
-HDG_TURNING_RAD_S = 0.02  #: the reference turns (the heading lag counts only then: gusts off a held heading do not)
 
 
 def _isa_density(alt_m: float) -> float:
@@ -225,8 +225,11 @@ class Controller:
         if not ((de_eff < de - 1e-9 and push_u > 0.0) or (de_eff > de + 1e-9 and push_u < 0.0)):
             self.i_spd += push_u * dt
         push_p = g.hdg_ki * e_pc
-        turning = abs(r_ff) > HDG_TURNING_RAD_S
-        if self.freeze_hdg_integrator_in_turns and (abs(err) > HDG_SLEW_RAD or (turning and abs(e_p) > HDG_LAG_RAD)):
+        if r_sp != 0.0:
+            slewing = abs(err) > HDG_SLEW_RAD  # a turning set point (loiter): far from it only
+        else:
+            slewing = abs(r_ff) > 1e-3  # a fixed or slowly moved set point: whenever the reference moves
+        if self.freeze_hdg_integrator_in_turns and slewing:
             # the reference is slewing to a set point far from it (a heading step), or the vehicle
             # lags it far: the feed-forward flies the turn.  Following a set point that itself turns
             # (a loiter: all within a few degrees) the integrator trims what the feed-forward misses

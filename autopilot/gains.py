@@ -367,9 +367,11 @@ def _lateral_rate_ff(At0, w: Weights, gains) -> float:
 
 
 #: brake differences of the steady-turn trims behind the turn-rate feed-forward: turn rates of
-#: ~3-18 deg/s at 8 m/s, the loiters' range (a 60-80 m circle turns at 6-8 deg/s in calm air, a
-#: 60 m one at up to ~17 deg/s downwind in 4 m/s of wind; the paper's step at 11.5 deg/s)
-FF_TURN_DELTA_R = (0.03, 0.06, 0.09, 0.12, 0.15)
+#: ~3-10 deg/s at 8 m/s (a 60-80 m circle turns at 6-8 deg/s in calm air, the paper's step at up to
+#: 11.5 deg/s).  Fitted over 3-18 deg/s (a 60 m loiter's downwind half in 4 m/s of wind) it is
+#: 0.794: that circle is held ~2 m closer, but the short track turns of fly figure-eight.waypoints
+#: fall behind (max cross-track 13 -> 12-19 m; 8 with the linear model's 0.98)
+FF_TURN_DELTA_R = (0.03, 0.06, 0.09)
 
 
 def _turn_rate_ff(model, level, gains, alt_msl_m: float) -> tuple[float, list]:
@@ -378,7 +380,7 @@ def _turn_rate_ff(model, level, gains, alt_msl_m: float) -> tuple[float, list]:
     the trim's delta_r plus what the roll-rate and roll-angle feedback take away (k_roll p_p +
     k_phi phi_p, payload axes); the feed-forward is the least-squares slope of that against the
     payload yaw rate r_p, through the origin.  The linearisation at straight flight
-    (:func:`_lateral_rate_ff`, ~0.98) over-predicts it by ~20 %: a 90 deg heading step ran ~20 deg
+    (:func:`_lateral_rate_ff`, ~0.98) over-predicts it by ~15 %: a 90 deg heading step ran ~20 deg
     past its reference, and a loiter turned 15-20 deg ahead of its set point."""
     from ppg_sitl.analysis.trim import TrimError, trim_turn
     from ppg_sitl.model.dynamics import IP, IPHI, IPSPC, ITHE, ITHPC

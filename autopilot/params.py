@@ -67,7 +67,7 @@ CONTROL_DEFS: list[ParamDef] = [
     ParamDef("AP_HDG_KPHI", 0.360550, -10.0, 10.0, "heading loop: roll-angle gain (brake difference per rad "
              "of payload roll)", "1/rad"),
     ParamDef("AP_HDG_RTAU", 0.4, 0.0, 5.0, "heading loop: low-pass of heading and yaw rate", "s"),
-    ParamDef("AP_HDG_RFF", 0.793802, 0.0, 10.0, "heading loop: brake difference per rad/s of turn-rate demand",
+    ParamDef("AP_HDG_RFF", 0.838758, 0.0, 10.0, "heading loop: brake difference per rad/s of turn-rate demand",
              "s/rad"),
     ParamDef("AP_REF_TAU", 10.0, 0.0, 1000.0, "I-PD: lag of the proportional parts' zeros behind the set "
              "points (0: PI-D)", "s"),

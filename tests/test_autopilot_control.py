@@ -10,13 +10,13 @@ run is the same to the last digit (the loops fly through the air: heading, air-r
 barometric altitude; the vehicle starts in the air mass).  With 3 m/s + moderate turbulence the
 bounds are reported and checked with a margin (below).
 
-Heading step: the 90 deg turn runs ~7 deg past the new heading (22.8 deg with the
-linear model's turn-rate feed-forward, AP_HDG_RFF 0.98; now 0.79 from the steady-turn trims).
+Heading step: the 90 deg turn runs ~8 deg past the new heading (22.8 deg with the
+linear model's turn-rate feed-forward, AP_HDG_RFF 0.98; now 0.84 from the steady-turn trims).
 
 Loiter (fly_loiter_scenario: the interop tests' mission, 60 m circle): every point of the turn
-after 25 s within 10 % of the radius; measured calm seeds 1, 2: 58.6-60.8 / 58.4-61.4 m (was
+after 25 s within 10 % of the radius; measured calm seeds 1, 2: 58.5-60.8 / 58.2-61.4 m (was
 49.7-66.2 m before the tangent capture, the smoothed feed-forward and the turn-trimming heading
-integrator); 4 m/s of steady wind: 52.3-66.3 / 56.3-66.0 m (checked within 20 %: the downwind
+integrator); 4 m/s of steady wind: 55.5-69.5 / 56.2-66.9 m (checked within 20 %: the downwind
 half turns at ~17 deg/s and the heading loop runs ahead of it); 4 m/s + moderate turbulence:
 25-35 % (not checked: gusts of ~1.5 m/s RMS against 8.4 m/s of airspeed).
 """
