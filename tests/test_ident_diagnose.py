@@ -27,7 +27,7 @@ def model():
 def test_null_data_gives_none(model):
     s = synthesize(model, "none", duration_s=DURATION, seed=3)
     d = diagnose(model, s.log)
-    assert d.cause == "none"
+    assert d.cause == "none" and d.causes == []
     assert d.parameters == {} and d.gain == {}
     assert not any(c.strong for c in d.candidates)
 
@@ -42,6 +42,7 @@ def test_hidden_effect_is_found_with_its_parameters(model, name):
     s = synthesize(model, name, truth, duration_s=DURATION, seed=seed)
     d = diagnose(model, s.log)
     assert d.cause == name, [(c.name, c.score, c.strong) for c in d.candidates]
+    assert d.causes == [name], d.stage2  # no spurious second cause on top of it
     for p, v in s.truth.items():
         est = d.parameters[p]
         assert est["sigma"] > 0
