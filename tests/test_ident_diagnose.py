@@ -196,3 +196,20 @@ def test_two_hidden_effects_are_both_found_and_flown(tmp_path, capsys):
 
     ext = yaml.safe_load(ov.read_text())["extensions"]
     assert ext["wind_n_m_s"] == pytest.approx(-3.0, abs=0.1) and ext["k_roll"] == pytest.approx(1500.0, rel=0.05)
+
+
+def test_diagnosis_against_the_fitted_overlay_finds_nothing_more(tmp_path, capsys):
+    """diagnose --vehicle OVERLAY replays the overlay's extensions: the log its fitted effect
+    came from is ``none`` against it (and the effect against the base it was fitted on)."""
+    log, ov = tmp_path / "lag.csv", tmp_path / "lag.yaml"
+    assert main(["synth", "--hide", "actuator_lag:brake_tau_s=0.3,motor_tau_s=0.6", "--duration", str(DURATION),
+                 "--seed", "2", "--out", str(log)]) == 0
+    capsys.readouterr()
+    assert main(["diagnose", str(log), "--json", "--no-progress", "--overlay", str(ov)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["cause"] == "actuator_lag" and out["overlay"] == str(ov)
+    again = tmp_path / "again.yaml"
+    assert main(["diagnose", str(log), "--vehicle", str(ov), "--json", "--no-progress",
+                 "--overlay", str(again)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["cause"] == "none" and out["causes"] == [] and not again.exists(), out["candidates"][:2]

@@ -87,3 +87,22 @@ def test_extensions_read_back_as_the_effects_that_wrote_them(tmp_path):
         assert (got.roll is None) == (want.roll is None)
         if want.roll is not None:
             np.testing.assert_array_equal(got.roll, want.roll)
+
+
+def test_the_nominal_replay_of_an_overlay_holds_its_extensions_and_fits_add_to_them(tmp_path):
+    """effects.nominal_variant replays a vehicle's extensions (extensions=False: the bare packed
+    vehicle); an extension effect fitted against an overlay is a change on top of it, so the
+    overlay written from it holds the sum."""
+    from ppg_sitl.ident import effects as fx
+    from ppg_sitl.ident.overlay import overlay_mapping
+
+    base = Model.load("default")
+    p = write_overlay(tmp_path / "lag.yaml", "default", base.vehicle, "actuator_lag",
+                      {"brake_tau_s": 0.2, "motor_tau_s": 0.5})
+    m = Model.load(p)
+    v = fx.nominal_variant(m)
+    assert v.xp[fx.XP_BRAKE_TAU] == pytest.approx(0.2) and v.xp[fx.XP_MOTOR_TAU] == pytest.approx(0.5)
+    bare = fx.nominal_variant(m, extensions=False)
+    np.testing.assert_array_equal(bare.xp, fx.nominal_variant(base).xp)
+    keys = overlay_mapping(m.vehicle, "actuator_lag", {"brake_tau_s": 0.1, "motor_tau_s": 0.0})
+    assert keys["extensions"] == pytest.approx({"brake_tau_s": 0.3, "motor_tau_s": 0.5})

@@ -51,14 +51,54 @@ class Variant:
                        None if self.roll is None else self.roll.copy())
 
 
-def nominal_variant(model, brake_rate: float = 0.0) -> Variant:
+def nominal_variant(model, brake_rate: float = 0.0, extensions: bool = True) -> Variant:
+    """The replay variant of ``model`` as its vehicle file describes it: the packed vehicle (which
+    already holds the mass, joint and apparent-mass sections) and, unless ``extensions`` is False,
+    the vehicle's ``extensions`` section (:func:`apply_extensions`; an overlay written by the
+    diagnosis replays as the model that flies it).  The extension effects' parameters are changes
+    on top of this variant (their nominal values leave it as it is)."""
     xp = np.zeros(N_XP)
     m = model.vehicle.motor
     xp[XP_MOTOR_STATIC] = m.static_thrust_N
     xp[XP_MOTOR_V0] = m.zero_thrust_airspeed_m_s
     xp[XP_MOTOR_SPOOL_TAU] = m.time_constant_s
     xp[XP_BRAKE_RATE] = brake_rate
-    return Variant(model.P.copy(), xp)
+    v = Variant(model.P.copy(), xp)
+    return apply_extensions(model, v) if extensions else v
+
+
+def extension_values(ext) -> dict[str, dict[str, float]]:
+    """The effects a vehicle's ``extensions`` section turns on, each with its parameter values
+    (the inverse of :func:`ppg_sitl.ident.overlay.overlay_mapping` for that section; all zero:
+    none)."""
+    out: dict[str, dict[str, float]] = {}
+    if ext.wind_n_m_s or ext.wind_e_m_s or ext.wind_d_m_s:
+        out["wind"] = {"wind_n_m_s": ext.wind_n_m_s, "wind_e_m_s": ext.wind_e_m_s,
+                       "wind_d_m_s": ext.wind_d_m_s}
+    if ext.turbulence_sigma_m_s > 0.0:
+        out["turbulence"] = {"sigma_m_s": ext.turbulence_sigma_m_s, "length_m": ext.turbulence_length_m}
+    if ext.brake_tau_s > 0.0 or ext.motor_tau_s > 0.0:
+        out["actuator_lag"] = {"brake_tau_s": ext.brake_tau_s, "motor_tau_s": ext.motor_tau_s}
+    if ext.thrust_offset_m or ext.thrust_angle_deg:
+        out["thrust_line"] = {"offset_m": ext.thrust_offset_m, "angle_deg": ext.thrust_angle_deg}
+    if any(ext.gyro_bias_rad_s) or any(ext.acc_bias_m_s2):
+        out["imu_bias"] = {**{f"gyro_bias_{a}": b for a, b in zip("xyz", ext.gyro_bias_rad_s)},
+                           **{f"acc_bias_{a}": b for a, b in zip("xyz", ext.acc_bias_m_s2)}}
+    if any(ext.imu_misalignment_deg):
+        out["imu_misalignment"] = dict(zip(("roll_deg", "pitch_deg", "yaw_deg"), ext.imu_misalignment_deg))
+    if ext.k_roll > 0.0:
+        out["relative_roll"] = {"k_roll": ext.k_roll, "c_roll": ext.c_roll}
+    return out
+
+
+def apply_extensions(model, v: Variant) -> Variant:
+    """Put the vehicle's ``extensions`` into the replay variant ``v`` with the effects' own
+    ``apply`` (the turbulence, a random field, is left out: the replay is its mean).  Returns ``v``."""
+    for name, vals in extension_values(model.vehicle.extensions).items():
+        if name != "turbulence":
+            e = get(name)
+            e.apply(v, values_of(e, model, vals))
+    return v
 
 
 @runtime_checkable

@@ -14,27 +14,42 @@ from pathlib import Path
 import yaml
 
 from ppg_sitl.config.vehicle import VEHICLE_DIR, resolve_vehicle_path
+from ppg_sitl.ident.effects import K_ROLL_RIGID, apply_extensions, extension_values
+
+__all__ = ["EXTENSION_EFFECTS", "apply_extensions", "base_reference", "extension_values",
+           "overlay_mapping", "write_overlay"]
 
 
 def overlay_mapping(vehicle, effect: str, values: dict[str, float]) -> dict:
-    """The keys an overlay changes for one fitted effect (``values``: parameter -> value)."""
+    """The keys an overlay changes for one fitted effect (``values``: parameter -> value).
+
+    The extension effects' parameters are changes on top of the vehicle's own ``extensions``
+    (:func:`ppg_sitl.ident.effects.nominal_variant` replays those), so the keys written are the
+    vehicle's values plus the fitted ones (a vehicle without extensions: the fitted values);
+    misalignment angles add (exact about one axis, to first order otherwise)."""
     v = values
+    x = vehicle.extensions
     if effect == "wind":
-        return {"extensions": {"wind_n_m_s": v["wind_n_m_s"], "wind_e_m_s": v["wind_e_m_s"],
-                               "wind_d_m_s": v["wind_d_m_s"]}}
-    if effect == "turbulence":
+        return {"extensions": {"wind_n_m_s": x.wind_n_m_s + v["wind_n_m_s"],
+                               "wind_e_m_s": x.wind_e_m_s + v["wind_e_m_s"],
+                               "wind_d_m_s": x.wind_d_m_s + v["wind_d_m_s"]}}
+    if effect == "turbulence":  # (the replay leaves the vehicle's gusts out: absolute values)
         return {"extensions": {"turbulence_sigma_m_s": max(v["sigma_m_s"], 0.0),
                                "turbulence_length_m": max(v["length_m"], 0.0)}}
     if effect == "actuator_lag":
-        return {"extensions": {"brake_tau_s": max(v["brake_tau_s"], 0.0),
-                               "motor_tau_s": max(v["motor_tau_s"], 0.0)}}
+        return {"extensions": {"brake_tau_s": x.brake_tau_s + max(v["brake_tau_s"], 0.0),
+                               "motor_tau_s": x.motor_tau_s + max(v["motor_tau_s"], 0.0)}}
     if effect == "thrust_line":
-        return {"extensions": {"thrust_offset_m": v["offset_m"], "thrust_angle_deg": v["angle_deg"]}}
+        return {"extensions": {"thrust_offset_m": x.thrust_offset_m + v["offset_m"],
+                               "thrust_angle_deg": x.thrust_angle_deg + v["angle_deg"]}}
     if effect == "imu_bias":
-        return {"extensions": {"gyro_bias_rad_s": [v[f"gyro_bias_{a}"] for a in "xyz"],
-                               "acc_bias_m_s2": [v[f"acc_bias_{a}"] for a in "xyz"]}}
+        return {"extensions": {"gyro_bias_rad_s": [b + v[f"gyro_bias_{a}"]
+                                                   for a, b in zip("xyz", x.gyro_bias_rad_s)],
+                               "acc_bias_m_s2": [b + v[f"acc_bias_{a}"]
+                                                 for a, b in zip("xyz", x.acc_bias_m_s2)]}}
     if effect == "imu_misalignment":
-        return {"extensions": {"imu_misalignment_deg": [v["roll_deg"], v["pitch_deg"], v["yaw_deg"]]}}
+        return {"extensions": {"imu_misalignment_deg": [
+            b + v[k] for k, b in zip(("roll_deg", "pitch_deg", "yaw_deg"), x.imu_misalignment_deg)]}}
     if effect == "mass_error":
         J = vehicle.mass.payload_inertia
         s = v["payload_inertia_scale"]
@@ -43,8 +58,6 @@ def overlay_mapping(vehicle, effect: str, values: dict[str, float]) -> dict:
     if effect == "line_twist":
         return {"joints": {"k": v["k"], "c": v["c"]}}
     if effect == "relative_roll":  # (a joint at least K_ROLL_RIGID stiff is the rigid 8-DOF roll)
-        from ppg_sitl.ident.effects import K_ROLL_RIGID
-
         rigid = v["k_roll"] >= K_ROLL_RIGID
         return {"extensions": {"k_roll": 0.0 if rigid else v["k_roll"],
                                "c_roll": 0.0 if rigid else max(v["c_roll"], 0.0)}}
@@ -58,42 +71,6 @@ def overlay_mapping(vehicle, effect: str, values: dict[str, float]) -> dict:
 #: the effects an overlay writes into ``extensions`` (the others change vehicle sections)
 EXTENSION_EFFECTS = ("wind", "turbulence", "actuator_lag", "thrust_line", "imu_bias", "imu_misalignment",
                      "relative_roll")
-
-
-def extension_values(ext) -> dict[str, dict[str, float]]:
-    """The inverse of :func:`overlay_mapping` for the ``extensions`` section: effect -> its
-    parameter values, for every effect the section turns on (all zero: none)."""
-    out: dict[str, dict[str, float]] = {}
-    if ext.wind_n_m_s or ext.wind_e_m_s or ext.wind_d_m_s:
-        out["wind"] = {"wind_n_m_s": ext.wind_n_m_s, "wind_e_m_s": ext.wind_e_m_s,
-                       "wind_d_m_s": ext.wind_d_m_s}
-    if ext.turbulence_sigma_m_s > 0.0:
-        out["turbulence"] = {"sigma_m_s": ext.turbulence_sigma_m_s, "length_m": ext.turbulence_length_m}
-    if ext.brake_tau_s > 0.0 or ext.motor_tau_s > 0.0:
-        out["actuator_lag"] = {"brake_tau_s": ext.brake_tau_s, "motor_tau_s": ext.motor_tau_s}
-    if ext.thrust_offset_m or ext.thrust_angle_deg:
-        out["thrust_line"] = {"offset_m": ext.thrust_offset_m, "angle_deg": ext.thrust_angle_deg}
-    if any(ext.gyro_bias_rad_s) or any(ext.acc_bias_m_s2):
-        out["imu_bias"] = {**{f"gyro_bias_{a}": b for a, b in zip("xyz", ext.gyro_bias_rad_s)},
-                           **{f"acc_bias_{a}": b for a, b in zip("xyz", ext.acc_bias_m_s2)}}
-    if any(ext.imu_misalignment_deg):
-        out["imu_misalignment"] = dict(zip(("roll_deg", "pitch_deg", "yaw_deg"), ext.imu_misalignment_deg))
-    if ext.k_roll > 0.0:
-        out["relative_roll"] = {"k_roll": ext.k_roll, "c_roll": ext.c_roll}
-    return out
-
-
-def apply_extensions(model, v):
-    """Put the vehicle's ``extensions`` into the replay variant ``v`` with the effects' own
-    ``apply`` (what the diagnosis's nominal model needs to treat an overlay as the vehicle; the
-    turbulence, a random field, is left out).  Returns ``v``."""
-    from ppg_sitl.ident import effects as fx
-
-    for name, vals in extension_values(model.vehicle.extensions).items():
-        if name != "turbulence":
-            e = fx.get(name)
-            e.apply(v, fx.values_of(e, model, vals))
-    return v
 
 
 def base_reference(vehicle_arg: str, out: Path) -> str:
