@@ -52,6 +52,14 @@ _RHO0 = 1.225
 #: reference moves (heading steps, track turns: integrating their lag winds it up; integrating
 #: whenever within this of the set point made fly figure-eight 53-68 m off its legs, was 6)
 HDG_SLEW_RAD = 0.1
+#: a set point that does not itself turn: the heading integrator holds while the reference turns
+#: faster than this fraction of AP_HDG_RMAX (a heading step, a track's turn).  A set point moved
+#: slowly (a track in wind: the crab and the L1 point move it by a few tenths of a degree a second)
+#: is followed with the integrator working: held whenever the reference moved at all (> 1e-3
+#: rad/s), it stayed frozen at a value left by an earlier turn, and with the P, D and roll terms
+#: that held the vehicle 30-60 deg off its set heading for tens of seconds (wind test, seed 1: the
+#: leg out of a loiter 230-255 m off its line)
+HDG_SLEW_RATE_FRAC = 0.25
 
 
 def _isa_density(alt_m: float) -> float:
@@ -228,7 +236,9 @@ class Controller:
         if r_sp != 0.0:
             slewing = abs(err) > HDG_SLEW_RAD  # a turning set point (loiter): far from it only
         else:
-            slewing = abs(r_ff) > 1e-3  # a fixed or slowly moved set point: whenever the reference moves
+            # a fixed set point or one moved slowly: while the reference turns at a fair part of its
+            # rate limit (a heading step, a track turn)
+            slewing = abs(r_ff) > HDG_SLEW_RATE_FRAC * rmax
         if self.freeze_hdg_integrator_in_turns and slewing:
             # the reference is slewing to a set point far from it (a heading step), or the vehicle
             # lags it far: the feed-forward flies the turn.  Following a set point that itself turns

@@ -23,8 +23,9 @@ and :attr:`Guidance.wind_warning` says so (the autopilot sends it as a
 STATUSTEXT).
 
 Landing (NAV_LAND, LAND mode): a powered-off glide into the wind.  Phases:
-``descend`` (a loiter over the landing point down to LAND_APP_ALT above the
-ground; the motor works only to hold that height), ``downwind`` (out to a
+``descend`` (to the loiter over the landing point at the height the landing
+began at, then circling down to LAND_APP_ALT above the ground; the motor works
+only to hold that height), ``downwind`` (out to a
 point LAND_FINAL_M beyond the glide distance downwind of the target, at
 that height), ``final`` (the track from there through the target, into the
 wind; the motor is cut when the distance left equals the glide distance,
@@ -116,6 +117,8 @@ class Guidance:
         self.land_phase = ""
         self.land_target: Target | None = None
         self._land_key = None
+        self._land_on_circle = False
+        self._land_hold_alt = 0.0
         self._final_start = (0.0, 0.0)
         self._final_dir = (1.0, 0.0)
         self._motor_cut = False
@@ -308,6 +311,8 @@ class Guidance:
             self.land_target = tg
             self.land_phase = "descend"
             self._motor_cut = False
+            self._land_on_circle = False
+            self._land_hold_alt = nav.alt_msl_m
         ground = tg.alt_msl_m
         h = nav.alt_msl_m - ground
         app_alt = ground + p.land_app_alt_m
@@ -329,6 +334,13 @@ class Guidance:
             course, err, ff = self.loiter(pos, vel, vg, (tg.n, tg.e), tg.radius_m, tg.direction,
                                           self._smooth_airspeed(va), (wn, we))
             st.xtrack_m = err
+            # the descent is flown on the circle: on the way to it the height the landing began at
+            # is held (descending on the way, a landing begun 300 m off at 100 m reached the
+            # approach height before the circle and flew its pattern from there, 250 m off the line)
+            self._land_on_circle = self._land_on_circle or self._loiter_on
+            if not self._land_on_circle:
+                return self._finish(course, ff, max(self._land_hold_alt, app_alt), speed, True,
+                                    va, wn, we)
             if h < p.land_app_alt_m + 5.0:
                 self.land_phase = "downwind"
                 dist = p.land_app_alt_m * gs_final / p.land_sink_m_s + p.land_final_m
