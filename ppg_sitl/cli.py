@@ -335,7 +335,8 @@ def cmd_diagnose(args) -> int:
         d = diagnose(model, log, effects=effects, window_s=args.window, progress=not args.no_progress)
     except ValueError as exc:
         raise CliError(str(exc)) from None
-    if d.best is not None and d.cause not in ("none", "ambiguous"):
+    # a fitted cause (the turbulence has no replayed fit, d.best, but its statistics are the values)
+    if d.cause not in ("none", "ambiguous") and d.parameters:
         out = Path(args.overlay) if args.overlay else (
             Path(args.report) / "overlay.yaml" if args.report else Path(Path(args.log).stem + "-overlay.yaml"))
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -213,3 +213,28 @@ def test_diagnosis_against_the_fitted_overlay_finds_nothing_more(tmp_path, capsy
                  "--overlay", str(again)]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["cause"] == "none" and out["causes"] == [] and not again.exists(), out["candidates"][:2]
+
+
+def test_turbulence_writes_an_overlay_that_then_explains_it(tmp_path, capsys):
+    """A turbulence diagnosis writes its overlay (the gust statistics); against that overlay the
+    same log's gusts are the vehicle's own: ``none``."""
+    log, ov = tmp_path / "turb.csv", tmp_path / "turb.yaml"
+    assert main(["synth", "--hide", "turbulence:sigma_m_s=1,length_m=40", "--duration", str(DURATION),
+                 "--seed", "1", "--out", str(log)]) == 0
+    capsys.readouterr()
+    assert main(["diagnose", str(log), "--json", "--no-progress", "--overlay", str(ov)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["cause"] == "turbulence" and out["overlay"] == str(ov)
+    import yaml
+
+    ext = yaml.safe_load(ov.read_text())["extensions"]
+    est = out["parameters"]["sigma_m_s"]
+    assert ext["turbulence_sigma_m_s"] == pytest.approx(est["value"], rel=1e-9)
+    assert abs(ext["turbulence_sigma_m_s"] - 1.0) <= Z_MAX * est["sigma"]
+    assert ext["turbulence_length_m"] == pytest.approx(out["parameters"]["length_m"]["value"], rel=1e-9)
+    again = tmp_path / "again.yaml"
+    assert main(["diagnose", str(log), "--vehicle", str(ov), "--json", "--no-progress",
+                 "--overlay", str(again)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["cause"] == "none" and not again.exists()
+    assert any("the vehicle's own turbulence" in n for n in out["notes"])

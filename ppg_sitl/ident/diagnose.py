@@ -283,6 +283,7 @@ def _evaluate_factory(data: _Data, effs, part):
 TURB_CHANNELS = ("gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z", "roll", "pitch", "airspeed")
 TURB_LENGTHS_M = (25.0, 50.0, 100.0, 200.0)
 TURB_EXCESS = 1.5     #: nominal held-out cost per sample above which turbulence is considered
+TURB_Z_OWN = 3.0      #: a fitted gust sigma this many stated sigma from the vehicle's own is its own
 TURB_MISFIT = 0.6     #: largest spread (std of log ratio over channels) of a matching variance pattern
 
 
@@ -656,6 +657,12 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
         turb = _turbulence(data, res0, J0 - n_held)
         if turb is not None:
             cands.insert(0, turb)
+            own = model.vehicle.extensions.turbulence_sigma_m_s  # (the replay leaves its gusts out)
+            if turb.strong and own > 0.0 and abs(turb.x[0] - own) <= TURB_Z_OWN * turb.sigma[0]:
+                turb.strong, turb.score = False, 0.0
+                notes = [n for n in notes if not n.startswith(("best candidate", "a discrepancy remains"))]
+                notes.append(f"the residual's gusts (sigma {turb.x[0]:.3g} +- {turb.sigma[0]:.2g} m/s) are "
+                             f"the vehicle's own turbulence ({own:.3g} m/s in its extensions)")
             if turb.strong:
                 cause = "turbulence"
                 notes = [n for n in notes if not n.startswith(("best candidate", "a discrepancy remains"))]
