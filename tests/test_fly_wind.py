@@ -16,8 +16,14 @@ Bounds and why:
   the L1 law steers at a point L1 = T zeta V_g / pi ahead (T 30 s, zeta 0.75); a gust or the turn
   onto a leg puts the vehicle off the line by a fraction of L1 and it comes back over ~L1. With
   4 m/s of wind behind 8.4 m/s of airspeed L1 is 89 m, across it 53 m (V_g = 7.4 m/s). Measured
-  (legs 1-3; seeds 1, 2 and steady wind): 52/25/57, 36/30/42, 21/12/24 m; RMS 26, 34, 33 m. A
-  vehicle that does not crab drifts 4 m/s off a crosswind leg: 160 m in the 40 s of a 300 m leg.
+  (legs 1-3; seed 1, seed 2, steady wind): 10/16/9, -/38/119, 11/13/22 m; RMS 33, 67, 30 m (the
+  leg out of the loiter to the landing: 81, 13, 61 m: the tangent approach to the 80 m descent
+  circle runs up to a radius beside the line).  Seed 2 is outside the bounds: its leg into the
+  wind to the loiter (V_g ~4 m/s) met a ~5 m/s cross gust; the loiter's tangent capture aims at
+  the tangent point from wherever the vehicle is, it does not hold a line, so the drift stays
+  (119 m).  A vehicle that does not crab drifts 4 m/s off a crosswind leg: 160 m in the 40 s of
+  a 300 m leg.  (Before the heading integrator worked while the set point moves slowly, seed 1
+  flew 65/37/64 m and the leg to the landing 255 m: 30-60 deg off its set heading for tens of s.)
 * the crab: on a crosswind leg the mean heading is upwind of the course, within ``CRAB_TOL_DEG``
   = 12 deg of asin(W_cross / V_a) for the true wind over that stretch (28 deg for the steady
   4 m/s alone; measured 27-29 deg in the steady wind, 10-21 deg in turbulence, where the
