@@ -66,3 +66,18 @@ def test_tlog_without_imu_is_refused(tmp_path):
     p.write_bytes(b"")
     with pytest.raises(LogError, match="no HIGHRES_IMU, SCALED_IMU or RAW_IMU"):
         read_tlog(p)
+
+
+def test_messages_at_an_imu_instant_are_placed_on_its_row(tlog):
+    # `ppg-sitl run` reports ATTITUDE and GLOBAL_POSITION_INT (time_boot_ms) at the instants of
+    # its HIGHRES_IMU (time_usec) rows; ms * 1e-3 lay an ulp above us * 1e-6 on ~45 % of them,
+    # which put those reports one row late (the next one overwritten: 0.1 s jumps in position)
+    import numpy as np
+
+    log = read_tlog(tlog, Model.load().vehicle)
+    for c in ("roll", "vn", "north_m"):
+        assert np.isfinite(log.channels[c][1:]).mean() > 0.99, c
+    # a misplaced row is a 0.1 s jump in position (~1 m at the airspeed): 45 % of the second
+    # differences were; the navigation filter's own corrections are rare
+    d2 = np.abs(np.diff(log.channels["north_m"][1:], 2))
+    assert np.percentile(d2, 95) < 0.1

@@ -89,7 +89,10 @@ def read_tlog(path: str | Path, vehicle=None) -> Log:
         if hasattr(m, "time_usec"):
             t = m.time_usec * 1e-6
         elif hasattr(m, "time_boot_ms"):
-            t = m.time_boot_ms * 1e-3
+            # through microseconds, as time_usec: ms * 1e-3 is up to an ulp above the same instant
+            # in us * 1e-6 (on 411 of 901 rows of a 90 s run), which placed the ATTITUDE and
+            # GLOBAL_POSITION_INT of an IMU row's instant one row late (overwriting the next)
+            t = (m.time_boot_ms * 1000) * 1e-6
         if typ == "HIGHRES_IMU":
             imu[typ].append((t, m.xgyro, m.ygyro, m.zgyro, m.xacc, m.yacc, m.zacc, count))
         elif typ in ("SCALED_IMU", "RAW_IMU"):
