@@ -12,7 +12,8 @@ placed on the IMU row at or just after their own time and left empty elsewhere:
   stamps' step since that message)
 * SERVO_OUTPUT_RAW: the inputs (channel functions 1 left brake, 2 right brake, 3 throttle as
   ``ppg-sitl run`` sets them, ``(pwm - trim) / (max - trim)`` with trim 1000, max 2000),
-  interpolated linearly between messages; brake commands are scaled by the vehicle's ``brakes.max_deflection`` and
+  interpolated linearly between messages, each row taking the commands at the midpoint to the next
+  row (the replay holds a row's inputs until the next); brake commands are scaled by the vehicle's ``brakes.max_deflection`` and
   replayed through its servo slew rate.
 
 Times come from the messages' own ``time_usec`` / ``time_boot_ms`` (simulated time), not
@@ -183,7 +184,11 @@ def read_tlog(path: str | Path, vehicle=None) -> Log:
     if SERVO_INTERPOLATE and len(S) > 1:
         St = S[:, 0]
         keep = np.concatenate([np.diff(St) > 0, [True]])  # (a repeated time: the later report)
-        u = [np.interp(t, St[keep], S[keep, c]) for c in (1, 2, 3)]
+        # the replay holds row i's inputs until row i+1 (ppg_sitl.ident.kernel): the commands at
+        # the interval's midpoint, not at its start (half a row behind: 0.05 s at 10 Hz doubled the
+        # yaw-rate misfit of a nominal `ppg-sitl run` tlog, 0.0073 -> 0.015 rad/s RMS vs truth)
+        mid = np.append(0.5 * (t[1:] + t[:-1]), t[-1] + 0.5 * (t[-1] - t[-2]) if n > 1 else t[-1])
+        u = [np.interp(mid, St[keep], S[keep, c]) for c in (1, 2, 3)]
     else:
         u = [S[j, c] for c in (1, 2, 3)]
     inputs = np.column_stack([u[2], u[0] * max_defl, u[1] * max_defl])
