@@ -31,6 +31,7 @@ import atexit
 import contextlib
 import math
 import os
+import select
 import signal
 import socket
 import subprocess
@@ -61,6 +62,15 @@ def mode_main_sub(name: str) -> tuple[int, int]:
     return PX4_MODES[name.upper()]
 
 
+def frame_msgid(data: bytes) -> int | None:
+    """The message id in a MAVLink 2 (0xFD) or 1 (0xFE) frame's header, or None."""
+    if len(data) >= 10 and data[0] == 0xFD:
+        return data[7] | data[8] << 8 | data[9] << 16
+    if len(data) >= 6 and data[0] == 0xFE:
+        return data[5]
+    return None
+
+
 def free_udp_port() -> int:
     """A loopback UDP port free at the time of the call."""
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -84,6 +94,7 @@ class Vehicle:
         with contextlib.suppress(OSError):
             self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.sysid = instance + 1
+        self._id_cache: dict = {}
         self._tmp = None
         if log_dir is None:
             self._tmp = tempfile.TemporaryDirectory(prefix="ppg-vehicle-")
@@ -163,7 +174,7 @@ class Vehicle:
             if now >= hb and self.conn.target_system:
                 hb = now + 1.0
                 self.mav.heartbeat_send(6, 8, 0, 0, 4)  # a GCS heartbeat (MAV_TYPE_GCS)
-            m = self.conn.recv_match(type=types, blocking=True, timeout=min(0.2, deadline - now))
+            m = self._recv_of(types, min(0.2, deadline - now))
             if m is None:
                 if not self.alive():
                     return None
@@ -172,6 +183,58 @@ class Vehicle:
                 continue
             if cond is None or cond(m):
                 return m
+
+    def _recv_of(self, types, timeout: float):
+        """The next message of ``types`` within ``timeout``, or None.
+
+        Datagrams of other ids are skipped unparsed (their id read from the frame header): at
+        ``--speedup max`` the vehicle sends thousands of messages a wall second, more than a
+        Python client parses on a loaded machine, and a client that falls behind lets the kernel
+        drop what overflows its socket buffer, one-shot messages (STATUSTEXT, MISSION_ITEM_REACHED,
+        COMMAND_ACK) among them.  HEARTBEATs are always parsed (the target system)."""
+        ids = self._ids_of(types)
+        sock = self.conn.port
+        deadline = time.monotonic() + max(timeout, 0.0)
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0.0 or not select.select([sock], [], [], left)[0]:
+                return None
+            try:
+                data, addr = sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                continue
+            except OSError:  # an ICMP error from an earlier send
+                continue
+            self._seen(addr)
+            mid = frame_msgid(data)
+            if mid is not None and mid not in ids and mid != 0:
+                continue
+            found = None
+            for m in self.conn.mav.parse_buffer(data) or ():
+                self.conn.post_message(m)
+                if found is None and m.get_type() in types:
+                    found = m
+            if found is not None:
+                return found
+
+    def _seen(self, addr) -> None:
+        """What pymavlink's own receive does with the sender's address (where replies go)."""
+        c = self.conn
+        if getattr(c, "udp_server", False):
+            c.clients.add(addr)
+            c.clients_last_alive[addr] = time.time()
+        else:
+            c.last_address = addr
+
+    def _ids_of(self, types) -> frozenset:
+        key = tuple(types)
+        ids = self._id_cache.get(key)
+        if ids is None:
+            from pymavlink.dialects.v20 import development as dialect
+
+            by_name = {c.msgname: i for i, c in dialect.mavlink_map.items()}
+            ids = self._id_cache[key] = frozenset(by_name[t] for t in types if t in by_name)
+        return ids
 
     def command_long(self, command: int, *params: float, timeout: float = 3.0):
         p = list(params) + [0.0] * (7 - len(params))
