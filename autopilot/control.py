@@ -28,6 +28,9 @@ saturated in the direction the error would push it further (thrust 0..AP_THR_MAX
 throttle 0..1, each brake 0..full travel); the heading error reaching the integrator is
 clipped to +-AP_HDG_EMAX, and the heading integrator holds while the heading reference slews.
 
+The speed loop's P and D parts see u_c through a first-order low-pass (SPD_U_TAU_S): the
+estimate is a raw pitot reading less a gyro-based swing term, noisy at the control rate.
+
 Outputs: thrust demand (N) -> throttle by inverting the motor's thrust curve at the estimated
 airspeed and the ISA density of the estimated altitude; deflections -> commands by the full
 travel AP_BRK_MAXDEF (dL = (de - dr)/2, dR = (de + dr)/2; the difference has priority: when a
@@ -52,6 +55,14 @@ _RHO0 = 1.225
 #: reference moves (heading steps, track turns: integrating their lag winds it up; integrating
 #: whenever within this of the set point made fly figure-eight 53-68 m off its legs, was 6)
 HDG_SLEW_RAD = 0.1
+#: s: first-order low-pass of the forward speed u_c fed to the speed loop's P and D parts.  The
+#: estimate is the pitot reading less the swing term q L (gyro noise times the 6.85 m arm), both
+#: unfiltered: fed straight through AP_SPD_KP they rippled both brakes (calm, seed 1: 0.024 rms
+#: above 2 Hz, peak ~3 Hz, on a 0.05 command; the ripple clipping at zero brake leaked into the
+#: difference: box.plan cross-track 17.5 m max / 5.7 m rms, 5.2 / 1.5 m filtered).  0.2 s is a
+#: 0.8 Hz cut-off, well above the speed loop's closed-loop response (seconds); the integrator
+#: takes the unfiltered error (it averages anyway)
+SPD_U_TAU_S = 0.2
 #: a set point that does not itself turn: the heading integrator holds while the reference turns
 #: faster than this fraction of AP_HDG_RMAX (a heading step, a track's turn).  A set point moved
 #: slowly (a track in wind: the crab and the L1 point move it by a few tenths of a degree a second)
@@ -115,6 +126,7 @@ class Controller:
         self._engaged = False
         self.p_alt = self.p_spd = self.p_hdg = 0.0
         self._u_prev = None
+        self.u_f = 0.0
         self.psi_f = 0.0
         self.r_f1 = self.r_f = 0.0
         self.p_f = 0.0
@@ -146,6 +158,7 @@ class Controller:
         if not self._engaged:
             self.p_alt, self.p_spd, self.p_hdg = h, u, psi
             self._u_prev = u
+            self.u_f = u
             self.psi_f, self.r_f1, self.r_f = psi, r, r
             self.psi_ref = psi
             self._engaged = True
@@ -163,8 +176,10 @@ class Controller:
         self.p_alt += f * (sp.alt_msl_m - self.p_alt)
         self.p_spd += f * (sp.forward_speed_m_s - self.p_spd)
         self.p_hdg = self.psi_ref  # the heading reference is already shaped (rate and acceleration limits)
-        du = (u - self._u_prev) / dt if dt > 0.0 else 0.0
-        self._u_prev = u
+        cu = 1.0 if SPD_U_TAU_S <= dt else dt / SPD_U_TAU_S
+        self.u_f += cu * (u - self.u_f)
+        du = (self.u_f - self._u_prev) / dt if dt > 0.0 else 0.0
+        self._u_prev = self.u_f
 
         # --- altitude by thrust
         e_h = sp.alt_msl_m - h
@@ -188,7 +203,7 @@ class Controller:
         # --- speed by the brake sum, heading by the brake difference
         e_u = sp.forward_speed_m_s - u
         self.speed_error_m_s = e_u
-        de = g.brake_ff + self.i_spd - g.spd_kp * (u - self.p_spd) - g.spd_kd * du
+        de = g.brake_ff + self.i_spd - g.spd_kp * (self.u_f - self.p_spd) - g.spd_kd * du
         # the heading reference turns toward the set point at most at AP_HDG_RMAX (plus the set
         # point's own rate); that rate is fed forward
         self.heading_error_rad = wrap_pi(sp.heading_rad - psi)
