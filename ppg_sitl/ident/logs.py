@@ -64,6 +64,10 @@ class Log:
     brake_rate: float = 0.0            #: servo slew rate when the inputs are commands (tlog), 1/s
     dt: float = 0.0                    #: median sample interval, s
     alt0_m: float = 1000.0             #: altitude MSL at the start (air density), m
+    #: stated noise per channel from the log's own accuracy reports (tlog filter outputs): the
+    #: replay's noise sigma is at least this (a filter's slow errors are not white, so the
+    #: second-difference estimate alone understates them)
+    noise: dict[str, float] = field(default_factory=dict)
 
     def present(self) -> list[str]:
         """Channels with at least one sample."""
@@ -72,7 +76,8 @@ class Log:
     def slice(self, a: int, b: int) -> Log:
         return Log(self.t[a:b].copy(), self.inputs[a:b].copy(), self.throttle,
                    {c: v[a:b].copy() for c, v in self.channels.items()}, [(0, b - a)],
-                   self.source, list(self.notes), self.brake_rate, self.dt, self.alt0_m)
+                   self.source, list(self.notes), self.brake_rate, self.dt, self.alt0_m,
+                   dict(self.noise))
 
 
 # --- validation -----------------------------------------------------------------------

@@ -89,7 +89,9 @@ class Replay:
         self.channels = [c for c in CHANNELS if c in log.channels and np.isfinite(log.channels[c]).any()]
         self.Y = np.column_stack([log.channels[c] for c in self.channels])
         self.mask = np.isfinite(self.Y)
-        self.sigma = np.array([noise_sigma(log.channels[c], c) for c in self.channels])
+        stated = getattr(log, "noise", {})  # the log's own accuracy (tlog filter outputs)
+        self.sigma = np.array([max(noise_sigma(log.channels[c], c), stated.get(c, 0.0))
+                               for c in self.channels])
         w = max(1, int(round(window_s / self.dt)))
         self.windows = [(a, min(a + w, self.n)) for a in range(0, self.n, w)]
         if len(self.windows) > 1 and self.windows[-1][1] - self.windows[-1][0] < w // 3:

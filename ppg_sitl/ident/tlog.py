@@ -16,6 +16,16 @@ placed on the IMU row at or just after their own time and left empty elsewhere:
   row (the replay holds a row's inputs until the next); brake commands are scaled by the vehicle's ``brakes.max_deflection`` and
   replayed through its servo slew rate.
 
+Stated noise (:attr:`Log.noise`, a floor under the replay's white-noise estimate):
+ATTITUDE and GLOBAL_POSITION_INT are the autopilot's filter outputs, whose errors are slow
+(a nominal ``ppg-sitl run``: position 0.23 m RMS off the truth, autocorrelation 0.6 at 2.5 s;
+roll/pitch 1.5-2.9 mrad), so their second differences understate them ~10-40 times.  Each is
+given what the log says of its accuracy: ESTIMATOR_STATUS pos_horiz_accuracy / pos_vert_accuracy
+when present, else GPS_RAW_INT h_acc (eph) per horizontal axis / sqrt 2 and vel_acc (the
+bundled EKF weights a fix so), each at least the bundled EKF's own figure (EK_GPS_P_NSE 0.3 m,
+EK_BARO_NSE 0.5 m for down, EK_GPS_V_NSE 0.15 m/s); the attitude, which no message of a tlog
+states, gets a documented conservative floor (ATTITUDE_FLOOR_RAD).
+
 Times come from the messages' own ``time_usec`` / ``time_boot_ms`` (simulated time), not
 from the tlog's wall-clock stamps.
 """
@@ -32,6 +42,37 @@ from ppg_sitl.ident.logs import Log, LogError, validate
 SERVO_TRIM, SERVO_MAX = 1000.0, 2000.0
 SERVO_LEFT, SERVO_RIGHT, SERVO_THROTTLE = 1, 2, 3  # servoN_raw
 EARTH_R_M = 6378137.0
+
+#: stated noise floors of the filter outputs (the bundled EKF's defaults: EK_GPS_P_NSE, EK_BARO_NSE,
+#: EK_GPS_V_NSE), m and m/s
+POS_H_FLOOR_M, POS_V_FLOOR_M, VEL_FLOOR_M_S = 0.3, 0.5, 0.15
+#: attitude estimate error floor when the tlog states none (roll/pitch estimate 1.5-2.9 mrad RMS
+#: off the truth on a nominal `ppg-sitl run`, slow; yaw, from the magnetometer, looser), rad
+ATTITUDE_FLOOR_RAD = {"roll": 3e-3, "pitch": 3e-3, "yaw": 1e-2}
+
+
+def _acc(values, scale, unknown) -> float | None:
+    """Median of the reported accuracies (0 and the unknown marker left out), scaled; None."""
+    v = [x * scale for x in values if 0 < x < unknown]
+    return float(np.median(v)) if v else None
+
+
+def stated_noise(gps_acc, est_acc, have_att: bool) -> dict[str, float]:
+    """Per-channel stated noise of the filter outputs (see the module doc).  gps_acc: rows of
+    (h_acc mm, v_acc mm, vel_acc mm/s, eph cm, epv cm); est_acc: rows of ESTIMATOR_STATUS
+    (pos_horiz_accuracy m, pos_vert_accuracy m)."""
+    h = _acc([r[0] for r in gps_acc], 1e-3, 2**32 - 1) or _acc([r[3] for r in gps_acc], 1e-2, 65535)
+    vel = _acc([r[2] for r in gps_acc], 1e-3, 2**32 - 1)
+    eh = _acc([r[0] for r in est_acc], 1.0, math.inf)
+    ev = _acc([r[1] for r in est_acc], 1.0, math.inf)
+    sh = eh / math.sqrt(2.0) if eh else (h / math.sqrt(2.0) if h else 0.0)
+    out = {"north_m": max(sh, POS_H_FLOOR_M), "east_m": max(sh, POS_H_FLOOR_M),
+           "down_m": max(ev or 0.0, POS_V_FLOOR_M)}
+    for c in ("vn", "ve", "vd"):
+        out[c] = max(vel or 0.0, VEL_FLOOR_M_S)
+    if have_att:
+        out.update(ATTITUDE_FLOOR_RAD)
+    return out
 
 
 def _servo(pwm: float) -> float:
@@ -73,6 +114,7 @@ def read_tlog(path: str | Path, vehicle=None) -> Log:
         raise LogError(f"{src}: not readable as a tlog: {exc}") from None
     imu = {"HIGHRES_IMU": [], "SCALED_IMU": [], "RAW_IMU": []}
     att, gpi, gps, hud, servo = [], [], [], [], []
+    gps_acc, est_acc = [], []
     last_t = last_stamp = None
     count = 0
     while True:
@@ -106,6 +148,10 @@ def read_tlog(path: str | Path, vehicle=None) -> Log:
         elif typ == "GPS_RAW_INT":
             if m.fix_type >= 3:
                 gps.append((t, m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3))
+                gps_acc.append((getattr(m, "h_acc", 0), getattr(m, "v_acc", 0),
+                                getattr(m, "vel_acc", 0), m.eph, m.epv))
+        elif typ == "ESTIMATOR_STATUS":
+            est_acc.append((m.pos_horiz_accuracy, m.pos_vert_accuracy))
         elif typ == "VFR_HUD":
             if last_t is not None:
                 hud.append((_untimed(last_t, last_stamp, m), m.airspeed))
@@ -196,4 +242,5 @@ def read_tlog(path: str | Path, vehicle=None) -> Log:
     log.alt0_m = float(alt0)
     log.brake_rate = float(vehicle.brakes.rate_per_s) if vehicle is not None else 1.0
     log.source = src
+    log.noise = {c: v for c, v in stated_noise(gps_acc, est_acc, bool(att)).items() if c in ch}
     return log
