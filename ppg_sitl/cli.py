@@ -323,7 +323,8 @@ def cmd_synth(args) -> int:
 def cmd_diagnose(args) -> int:
     from ppg_sitl.ident.diagnose import diagnose
     from ppg_sitl.ident.logs import LogError, read_log
-    from ppg_sitl.ident.report import text_summary, write_combined_overlay, write_report
+    from ppg_sitl.ident.overlay import write_overlay
+    from ppg_sitl.ident.report import text_summary, write_report
 
     model = _model(args.vehicle)
     try:
@@ -341,7 +342,7 @@ def cmd_diagnose(args) -> int:
             Path(args.report) / "overlay.yaml" if args.report else Path(Path(args.log).stem + "-overlay.yaml"))
         out.parent.mkdir(parents=True, exist_ok=True)
         try:
-            write_combined_overlay(out, args.vehicle, model.vehicle, d.causes or [d.cause],
+            write_overlay(out, args.vehicle, model.vehicle, d.causes or [d.cause],
                           {k: v["value"] for k, v in d.parameters.items()},
                           {k: v["sigma"] for k, v in d.parameters.items()}, source=Path(args.log).name)
             d.overlay = str(out)

@@ -9,6 +9,7 @@ damper, apparent-mass factors); the others go to its ``extensions`` section.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import yaml
@@ -81,14 +82,23 @@ def base_reference(vehicle_arg: str, out: Path) -> str:
     return str(p.resolve())
 
 
-def write_overlay(path: str | Path, vehicle_arg: str, vehicle, effect: str, values: dict,
-                  sigmas: dict | None = None, source: str = "") -> Path:
+def write_overlay(path: str | Path, vehicle_arg: str, vehicle, effect: str | Sequence[str],
+                  values: dict, sigmas: dict | None = None, source: str = "") -> Path:
+    """The overlay of ``effect`` -- one name, or every named cause of a combined diagnosis,
+    their sections merged in order -- with all the fitted values (and sigmas) in its header."""
     path = Path(path)
-    data = {"base": base_reference(vehicle_arg, path), "name": f"{vehicle.name}+{effect}",
-            "description": f"{vehicle.name} with the {effect} fitted by ppg-sitl diagnose"
+    effects = [effect] if isinstance(effect, str) else list(effect)
+    joined = "+".join(effects)
+    data = {"base": base_reference(vehicle_arg, path), "name": f"{vehicle.name}+{joined}",
+            "description": f"{vehicle.name} with the {joined} fitted by ppg-sitl diagnose"
                            + (f" from {source}" if source else "")}
-    data.update(_plain(overlay_mapping(vehicle, effect, values)))
-    head = [f"# written by ppg-sitl diagnose{(' from ' + source) if source else ''}: {effect}"]
+    for name in effects:
+        for sec, keys in _plain(overlay_mapping(vehicle, name, values)).items():
+            if isinstance(keys, dict) and isinstance(data.get(sec), dict):
+                data[sec].update(keys)
+            else:
+                data[sec] = keys
+    head = [f"# written by ppg-sitl diagnose{(' from ' + source) if source else ''}: {joined}"]
     for k, val in values.items():
         s = (sigmas or {}).get(k)
         head.append(f"#   {k} = {val:.6g}" + (f" +- {s:.2g} (1 sigma)" if s is not None else ""))

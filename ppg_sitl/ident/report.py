@@ -161,39 +161,3 @@ def write_report(d, out_dir: str | Path, source: str = "") -> Path:
     return p
 
 
-def write_combined_overlay(path, vehicle_arg: str, vehicle, causes: list, values: dict,
-                           sigmas: dict | None = None, source: str = ""):
-    """One overlay with every named cause (:func:`ppg_sitl.ident.overlay.write_overlay` writes
-    the first, with all the fitted values in its header; the others' keys are merged in)."""
-    import yaml
-
-    from ppg_sitl.ident.overlay import overlay_mapping, write_overlay
-
-    p = write_overlay(path, vehicle_arg, vehicle, causes[0], values, sigmas, source)
-    if len(causes) == 1:
-        return p
-    text = p.read_text()
-    head = [ln for ln in text.splitlines() if ln.startswith("#")]
-    data = yaml.safe_load(text)
-    for c in causes[1:]:
-        for sec, keys in overlay_mapping(vehicle, c, values).items():
-            if isinstance(keys, dict) and isinstance(data.get(sec), dict):
-                data[sec].update(keys)
-            else:
-                data[sec] = keys
-    joined = "+".join(causes)
-    data["name"] = f"{vehicle.name}+{joined}"
-    data["description"] = data["description"].replace(f"the {causes[0]} fitted", f"the {joined} fitted")
-    head[0] = head[0].replace(f": {causes[0]}", f": {joined}")
-    p.write_text("\n".join(head) + "\n" + yaml.safe_dump(_plain_yaml(data), sort_keys=False, width=100))
-    return p
-
-
-def _plain_yaml(x):
-    if isinstance(x, dict):
-        return {k: _plain_yaml(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain_yaml(v) for v in x]
-    if isinstance(x, (np.floating, np.integer)):
-        return float(x)
-    return x
