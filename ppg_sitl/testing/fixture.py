@@ -62,15 +62,6 @@ def mode_main_sub(name: str) -> tuple[int, int]:
     return PX4_MODES[name.upper()]
 
 
-def frame_msgid(data: bytes) -> int | None:
-    """The message id in a MAVLink 2 (0xFD) or 1 (0xFE) frame's header, or None."""
-    if len(data) >= 10 and data[0] == 0xFD:
-        return data[7] | data[8] << 8 | data[9] << 16
-    if len(data) >= 6 and data[0] == 0xFE:
-        return data[5]
-    return None
-
-
 def free_udp_port() -> int:
     """A loopback UDP port free at the time of the call."""
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -192,6 +183,8 @@ class Vehicle:
         Python client parses on a loaded machine, and a client that falls behind lets the kernel
         drop what overflows its socket buffer, one-shot messages (STATUSTEXT, MISSION_ITEM_REACHED,
         COMMAND_ACK) among them.  HEARTBEATs are always parsed (the target system)."""
+        from ppg_sitl.sitl.mavlink.endpoint import frame_msgid  # (pymavlink: not at plugin load)
+
         ids = self._ids_of(types)
         sock = self.conn.port
         deadline = time.monotonic() + max(timeout, 0.0)
@@ -205,9 +198,11 @@ class Vehicle:
                 continue
             except OSError:  # an ICMP error from an earlier send
                 continue
+            if not data:
+                continue
             self._seen(addr)
             mid = frame_msgid(data)
-            if mid is not None and mid not in ids and mid != 0:
+            if mid != -1 and mid not in ids and mid != 0:
                 continue
             found = None
             for m in self.conn.mav.parse_buffer(data) or ():
@@ -230,7 +225,7 @@ class Vehicle:
         key = tuple(types)
         ids = self._id_cache.get(key)
         if ids is None:
-            from pymavlink.dialects.v20 import development as dialect
+            from ppg_sitl.sitl.mavlink.dialect import mavlink as dialect
 
             by_name = {c.msgname: i for i, c in dialect.mavlink_map.items()}
             ids = self._id_cache[key] = frozenset(by_name[t] for t in types if t in by_name)

@@ -160,7 +160,7 @@ class TlogWriter:
         self.packets = 0
 
     def write(self, timestamp_us: int, packet: bytes) -> None:
-        if len(packet) > 10 and _msgid(packet) == MSG_ID_SETUP_SIGNING:
+        if len(packet) > 10 and frame_msgid(packet) == MSG_ID_SETUP_SIGNING:
             return  # the signing key never reaches a log
         f = self._f
         if f is None:
@@ -182,7 +182,8 @@ class TlogWriter:
             self._f = None
 
 
-def _msgid(packet: bytes) -> int:
+def frame_msgid(packet: bytes) -> int:
+    """The message id in a MAVLink 2 (0xFD) or 1 (0xFE) frame's header, or -1."""
     if packet[0] == 0xFD and len(packet) >= 10:
         return packet[7] | (packet[8] << 8) | (packet[9] << 16)
     if packet[0] == 0xFE and len(packet) >= 6:
