@@ -9,14 +9,24 @@ of a constant turn about the vertical.
 
 from __future__ import annotations
 
+import json
 import math
+import os
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from ppg_sitl.model.dynamics import IP, IPHI, IPSPC, IQ, IR, ITHE, ITHPC, IU, IV, IW, N_STATE
 from ppg_sitl.model.model import Model
+
+
+def least_squares(*args, **kw):
+    """scipy.optimize.least_squares, imported at the first solve (scipy.optimize costs ~0.5 s to
+    import: a vehicle whose start trim comes from the cache never imports it)."""
+    from scipy.optimize import least_squares as lsq
+
+    return lsq(*args, **kw)
 
 
 class TrimError(RuntimeError):
@@ -86,8 +96,12 @@ _LONG_ROWS = [IU, IW, IQ, 6]  # u_dot, w_dot, q_dot, q_pc_dot
 
 
 def trim_glide(model: Model, brake: float = 0.0, thrust_N: float = 0.0, alt_msl_m: float = 0.0,
-               guess=(9.5, 0.26, 0.06, -0.08)) -> Trim:
-    """Steady straight flight for given symmetric brake and thrust: solves (V, alpha, theta_c, theta_pc)."""
+               guess=(9.5, 0.26, 0.06, -0.08), cache: bool = False) -> Trim:
+    """Steady straight flight for given symmetric brake and thrust: solves (V, alpha, theta_c, theta_pc).
+
+    ``cache``: take the solution from ~/.cache/ppg-sitl/trim (or $XDG_CACHE_HOME) when this
+    very solve was done before, else solve and store it (the vehicle's start: the solve's
+    bits, without the ~0.5 s of importing scipy.optimize)."""
     env = model.env(alt_msl_m)
     u = np.array([thrust_N, brake, brake], float)
 
@@ -95,13 +109,75 @@ def trim_glide(model: Model, brake: float = 0.0, thrust_N: float = 0.0, alt_msl_
         X = _state(z[0], z[1], z[2], z[3])
         return model.xdot(X, u, env)[_LONG_ROWS]
 
-    sol = least_squares(resid, np.array(guess, float), xtol=1e-14, ftol=1e-14, gtol=1e-14,
-                        bounds=([0.5, -0.5, -1.2, -1.2], [60.0, 1.2, 1.2, 1.2]))
-    res = float(np.max(np.abs(sol.fun)))
+    path = _glide_cache_path(model, u, alt_msl_m, guess) if cache else None
+    got = _cache_read(path) if path is not None else None
+    if got is not None:
+        z, res = got
+    else:
+        sol = least_squares(resid, np.array(guess, float), xtol=1e-14, ftol=1e-14, gtol=1e-14,
+                            bounds=([0.5, -0.5, -1.2, -1.2], [60.0, 1.2, 1.2, 1.2]))
+        z, res = [float(v) for v in sol.x], float(np.max(np.abs(sol.fun)))
+        if path is not None and res <= 1e-6:
+            _cache_write(path, z, res)
     if res > 1e-6:
         raise TrimError(f"no steady glide found (residual {res:.2e}) for brake {brake}, thrust {thrust_N} N")
-    X = _state(*sol.x)
+    X = _state(*z)
     return _report(model, X, u, alt_msl_m, res)
+
+
+TRIM_CACHE_KEEP = 32  #: cached glide trims kept (the newest)
+
+
+def _trim_cache_dir() -> Path:
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ppg-sitl" / "trim"
+
+
+def _glide_cache_path(model: Model, u, alt_msl_m: float, guess) -> Path | None:
+    """Where the solution of this glide trim is cached: a hash of everything the solve depends
+    on (the model's parameter vectors, the inputs, the altitude, the guess, the sources of this
+    module and of the model it imports, numpy / scipy / numba versions, the JIT switch)."""
+    import hashlib
+    from importlib import metadata
+
+    import ppg_sitl
+
+    try:
+        versions = [metadata.version(d) for d in ("numpy", "scipy", "numba")]
+    except metadata.PackageNotFoundError:
+        return None
+    h = hashlib.sha256()
+    for part in (ppg_sitl.module_cache_key(__name__), *versions,
+                 os.environ.get("NUMBA_DISABLE_JIT", ""), repr(float(alt_msl_m)),
+                 repr([float(g) for g in guess])):
+        h.update(str(part).encode() + b"\0")
+    for a in (model.P, model.extra, u):
+        h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+    return _trim_cache_dir() / f"glide-{h.hexdigest()[:24]}.json"
+
+
+def _cache_read(path: Path):
+    try:
+        d = json.loads(path.read_text())
+        z, res = [float(v) for v in d["x"]], float(d["residual"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if len(z) != 4 or not all(math.isfinite(v) for v in (*z, res)):
+        return None
+    return z, res
+
+
+def _cache_write(path: Path, z, res: float) -> None:
+    """Write atomically (another vehicle may be starting too); keep the TRIM_CACHE_KEEP newest."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps({"x": z, "residual": res}))  # repr: exact round trip
+        os.replace(tmp, path)
+        old = sorted(path.parent.glob("glide-*.json"), key=lambda q: q.stat().st_mtime)
+        for q in old[:max(0, len(old) - TRIM_CACHE_KEEP)]:
+            q.unlink(missing_ok=True)
+    except OSError:
+        pass
 
 
 def trim_level(model: Model, airspeed_m_s: float, alt_msl_m: float = 0.0, max_brake: float | None = None) -> Trim:

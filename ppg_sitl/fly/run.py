@@ -115,19 +115,6 @@ def offset_deg(lat: float, lon: float, north_m: float, east_m: float) -> tuple[f
     return lat + dlat, lon + dlon
 
 
-def _has_run_option(name: str) -> bool:
-    """Does this ``ppg-sitl run`` know ``name`` (e.g. --disarmed, added by the autopilot work)?"""
-    import argparse
-
-    try:
-        from ppg_sitl.sitl.cli_run import configure_parser
-
-        p = configure_parser(argparse.ArgumentParser())
-    except Exception:  # noqa: BLE001
-        return False
-    return any(name in a.option_strings for a in p._actions)
-
-
 def estimate_timeout_s(mission: Mission, speed_m_s: float = 8.0) -> float:
     """Simulated-time limit: three times the path length at cruise speed, plus loiters, + 120 s."""
     if mission.scenario is not None:
@@ -216,19 +203,19 @@ def fly(mission, *, speedup: float = math.inf, params: dict | None = None, seed:
     if veh:
         args += ["--vehicle", str(veh)]
     if m.home is not None or m.start_heading_deg is not None:
-        from ppg_sitl.sitl.process import DEFAULT_HOME
+        from ppg_sitl.config.defaults import DEFAULT_HOME  # (not via sitl.process: numba)
 
         h = m.home if m.home is not None else DEFAULT_HOME[:3]
         hdg = m.start_heading_deg if m.start_heading_deg is not None else DEFAULT_HOME[3]
         args += ["--home", f"{h[0]:.8f},{h[1]:.8f},{h[2]:.3f},{hdg:.3f}"]
     if m.start_agl_m is not None:
         args += ["--start-agl", f"{m.start_agl_m:g}"]
-    if m.disarmed_start and _has_run_option("--disarmed"):
+    if m.disarmed_start:
         args.append("--disarmed")
-    # the clock held at t = 0 until upload, arm and AUTO are answered
-    paused = _has_run_option("--start-paused")
-    if paused:
-        args.append("--start-paused")
+    # the clock held at t = 0 until upload, arm and AUTO are answered (the vehicle is this
+    # package's own ``run``: no need to ask its parser, which would import numba here first)
+    paused = True
+    args.append("--start-paused")
     if want_truth:
         args.append("--truth-log")
     if not autopilot:

@@ -189,7 +189,7 @@ class Simulation:
     # --- set-up ------------------------------------------------------------
     def reset(self, start_agl_m: float = 150.0) -> None:
         """Trimmed steady glide at the home heading, payload start_agl_m above the ground."""
-        trim = trim_glide(self.model, alt_msl_m=self.home[2] + start_agl_m)
+        trim = trim_glide(self.model, alt_msl_m=self.home[2] + start_agl_m, cache=True)
         X = trim.X.copy()
         X[IPSI] = math.radians(self.home[3])
         dpos, _, _, _, _, _ = payload_kinematics(X, self._l_c, self._l_p)

@@ -78,8 +78,8 @@ class RunLoop:
         p.event(f"ppg-sitl {p.vehicle.name[:12]} id {p.sysid} x{'max' if not realtime else f'{speed:g}'}"
                 f" {1 / dt:.0f} Hz")
         p.start()
-        gc.collect()
-        gc.freeze()  # nothing allocated so far is ever collected: shorter GC pauses
+        gc.freeze()  # nothing allocated so far is ever collected: shorter GC pauses (no collect()
+        # first: it finds ~nothing after the start and cost 50-100 ms before the first request)
         wall0 = perf()
         try:
             while not stop["flag"]:
