@@ -3,7 +3,8 @@
 Both go to ``log_dir`` as ``ppg-sitl-YYYYmmdd-HHMMSS-iN.tlog`` and
 ``...-truth.csv`` (a -2, -3 ... suffix rather than overwrite).  The .tlog holds
 every packet sent and received (MAVProxy's format: a big-endian microsecond
-timestamp before each packet); the truth CSV one row per physics step.  A log
+timestamp before each packet); the truth CSV one row per physics step, the IMU's
+biases (``IMU_BIAS_COLUMNS``) beside the true state.  A log
 that cannot be written (a full disk) is closed and reported once: the vehicle
 flies on without it.
 """
@@ -24,10 +25,15 @@ TRUTH_COLUMNS = ["t", "pos_ned_0", "pos_ned_1", "pos_ned_2", "vel_ned_0", "vel_n
                  "omega_p_0", "omega_p_1", "omega_p_2", "airspeed_m_s", "alpha_c", "beta_c",
                  "theta_pc", "psi_pc", "alt_msl_m", "delta_left", "delta_right", "thrust_N",
                  "wind_ned_0", "wind_ned_1", "wind_ned_2"]
+#: the IMU's biases as the sensors apply them (IMU axes; the seed's turn-on draw, plus an
+#: overlay's fixed biases, or what the SIM_GYR_BIAS_* / SIM_ACC_BIAS_* parameters set), named
+#: as the diagnosis's imu_bias parameters: the truth a fitted ``imu_bias`` is compared with
+IMU_BIAS_COLUMNS = ["gyro_bias_x", "gyro_bias_y", "gyro_bias_z", "acc_bias_x", "acc_bias_y", "acc_bias_z"]
+TRUTH_COLUMNS = TRUTH_COLUMNS + IMU_BIAS_COLUMNS
 
 #: (Truth attribute, index or None) of each TRUTH_COLUMNS entry after "t": "q_p_2" is q_p[2]
 _TRUTH_FIELDS = [(c[:-2], int(c[-1])) if c[-2:] in ("_0", "_1", "_2", "_3") else (c, None)
-                 for c in TRUTH_COLUMNS[1:]]
+                 for c in TRUTH_COLUMNS[1:-len(IMU_BIAS_COLUMNS)]]
 
 
 def log_base(logdir: Path, instance: int) -> str:
@@ -88,12 +94,16 @@ class FlightLogs:
         if self.on_failure is not None:
             self.on_failure(f"Telemetry log stopped: {exc}"[:200])
 
-    def truth(self, tr) -> None:
-        """One row of the truth CSV."""
+    def truth(self, tr, sensors=None) -> None:
+        """One row of the truth CSV (``sensors``: the sensor suite whose biases are logged; None:
+        those columns empty)."""
         row = [f"{tr.t:.4f}"]
         for attr, i in _TRUTH_FIELDS:
             v = getattr(tr, attr)
             row.append(f"{float(v if i is None else v[i]):.6g}")
+        gb, ab = getattr(sensors, "gyro_bias", None), getattr(sensors, "accel_bias", None)
+        for b in (gb, ab):
+            row.extend(["", "", ""] if b is None else [f"{float(x):.6g}" for x in b])
         try:
             self._truth_csv.writerow(row)
         except (OSError, ValueError) as exc:

@@ -120,7 +120,7 @@ class VehicleStep:
             if k % sensing.gps_every == 0 or k % sensing.imu_every == 0:
                 sensing.tick(k, p.truth, self.imu_wanted)
             if p.logs.truth_logging:
-                p.logs.truth(p.truth())
+                p.logs.truth(p.truth(), getattr(p.sim, "sensors", None))
         if t + 1e-9 >= p.streams._earliest:
             self.telemetry()
         if k & 3 == 0:
