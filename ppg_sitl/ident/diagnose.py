@@ -570,6 +570,73 @@ def _combine(data: _Data, model, effs, problems, best: Candidate, best_effect, b
     return cand, stack, summaries, (res, outs)
 
 
+#: the least fidelity of the replayed inputs at a mode of the dynamics for the log to resolve it
+#: (:func:`input_fidelity`).  Measured (relative_roll k_roll 1500, c_roll 10, the mode at 2.84 Hz;
+#: ``ppg-sitl run`` of that overlay, the bundled autopilot flying 60 s, seed 2, one flight at every
+#: rate): SERVO_OUTPUT_RAW / HIGHRES_IMU at 4/10 Hz (the defaults; fidelity 0), 4/50 Hz (0): not
+#: found; 20/20 Hz (0.87): a wrong minimum; 16/16 (0.81), 50/10 (0.86), 20/10 (0.78): k_roll 2.4-2.7
+#: sigma low; 50/20 Hz (0.95): k_roll 1482 +- 29, c_roll 9.5 +- 1.6; 50/50 Hz (0.98): 1483 +- 16,
+#: 10.0 +- 0.9
+MODE_FIDELITY = 0.95
+
+
+def input_fidelity(f_hz: float, row_hz: float, input_hz: float) -> float:
+    """Amplitude, relative to the flown one, of an input sinusoid at f_hz as the replay applies it:
+    rebuilt by linear interpolation between input samples at input_hz (at worst midway between
+    two: cos(pi f / input_hz)) and held over each row at row_hz (the held staircase's fundamental:
+    sinc(f / row_hz)); 0 at or beyond either Nyquist frequency (the samples cannot carry it)."""
+    if f_hz <= 0.0:
+        return 1.0
+    if 2.0 * f_hz >= min(row_hz, input_hz):
+        return 0.0
+    return float(np.sinc(f_hz / row_hz) * math.cos(math.pi * f_hz / input_hz))
+
+
+def _roll_mode_note(data: _Data, model, cands, show) -> str:
+    """When the roll joint's mode lies beyond what the log's input samples or IMU rows resolve: a
+    note naming the streams and the rate that would (empty otherwise).  In closed loop the
+    autopilot's brake commands excite that mode, and commands between two input samples are not
+    in the log, so a relative roll the log cannot resolve is no evidence of its absence."""
+    c = next((c for c in cands if c.name == "relative_roll"), None)
+    if c is None:
+        return ""
+    e, log, rp = fx.get("relative_roll"), data.log, data.reps[0]
+    named = show is not None and "k_roll" in show.params
+    if named:
+        x = dict(zip(show.params, show.x))
+        ks, cr = (float(x["k_roll"]),), float(x["c_roll"])
+    else:
+        ks, cr = e.TYPICAL_K, 0.0
+    X, thrust = rp._trim(data.nominal)
+    u = np.array([thrust, rp.U[0, 1], rp.U[0, 2]], float)
+    try:
+        f = [e.mode_hz(model, k, cr, X, u, rp.rho_env) for k in ks]
+    except Exception:  # pragma: no cover - a singular linearisation: say nothing
+        return ""
+    row_hz = 1.0 / log.dt if log.dt > 0 else math.inf
+    sampled = getattr(log, "input_interval_s", 0.0) > 0  # (else the log has its inputs on every row)
+    in_hz = 1.0 / log.input_interval_s if sampled else math.inf
+    fid = input_fidelity(max(f), row_hz, in_hz)
+    if fid >= MODE_FIDELITY:
+        return ""
+    need = next(r for r in range(1, 1001)
+                if input_fidelity(max(f), r, r if sampled else math.inf) >= MODE_FIDELITY)
+    src = getattr(log, "input_source", "") or "the input samples"
+    imu = getattr(log, "imu_source", "") or "the log's rows"
+    mode = (f"{f[0]:.2g} Hz at the fitted k_roll {ks[0]:.4g} N m/rad" if named else
+            f"{min(f):.2g}-{max(f):.2g} Hz for k_roll {ks[0]:.4g}-{ks[-1]:.4g} N m/rad")
+    have = (f"{src} at {in_hz:.3g} Hz and " if sampled else "") + f"{imu} at {row_hz:.3g} Hz"
+    streams = f"{src} and {imu}" if sampled else imu
+    how = (" (SET_MESSAGE_INTERVAL; SERVO_OUTPUT_RAW at the control rate holds every command)"
+           if src == "SERVO_OUTPUT_RAW" else "")
+    head = ("named, but its values may be biased" if named else
+            "not resolved by this log, so its absence is not shown")
+    return (f"relative_roll: {head}: the roll joint's mode ({mode}) reaches the replay at "
+            f"{fid:.2f} of its amplitude from {have} (closed-loop brake commands excite it; the "
+            f"replay interpolates between input samples and holds each row's input over the row), "
+            f"{MODE_FIDELITY:g} needed: {streams} at {need} Hz or more{how} would resolve it")
+
+
 def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float = 30.0,
              max_iter: int = 12, progress: bool = False, sub: int = 1) -> Diagnosis:
     notes = list(log.notes)
@@ -681,6 +748,10 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
         if len(causes) > 1:
             notes.append(f"combined causes: {' + '.join(causes)} (each added effect earned its place on "
                          "the held-out data on top of those before it; fitted jointly)")
+    if effects is None or "relative_roll" in effects:
+        roll_note = _roll_mode_note(data, model, cands, show)
+        if roll_note:
+            notes.append(roll_note)
     stats_before = _series_stats(data, res0, data.held)
     stats_after, gain, params = {}, {}, {}
     series = {"t": [rp.t for rp in data.reps], "Y": [rp.Y for rp in data.reps], "channels": present,

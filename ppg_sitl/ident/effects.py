@@ -440,6 +440,40 @@ class RelativeRoll(_Base):
     def random(self, model, rng):
         return {"k_roll": rng.uniform(800.0, 3000.0), "c_roll": rng.uniform(10.0, 40.0)}
 
+    #: k_roll range quoted when no fit pins it (that of :meth:`random`: 2.2-3.8 Hz modes)
+    TYPICAL_K = (800.0, 3000.0)
+
+    def mode_hz(self, model, k_roll: float, c_roll: float = 0.0, X=None, u=None, env=None) -> float:
+        """Damped frequency (Hz) of the roll joint's mode: the eigenvalue of the 9-DOF model
+        linearised about a glide (X, u, env; default the trim at 1000 m) whose eigenvector is
+        mostly relative roll.  The default vehicle: 2.84 Hz at k_roll 1500, c_roll 10 (the
+        ringing a ``ppg-sitl run`` of that overlay shows, 2.8 Hz)."""
+        from ppg_sitl.model import dynamics9 as d9
+
+        if X is None or u is None or env is None:
+            from ppg_sitl.analysis.trim import trim_glide
+
+            tr = trim_glide(model, alt_msl_m=1000.0)
+            X, u, env = tr.X, tr.u, model.env(1000.0)
+        P9 = d9.pack9(model.P, float(k_roll), float(c_roll))
+        X0 = d9.state9(np.asarray(X[:16], float))
+        u = np.asarray(u, float)
+        keep = [i for i in range(d9.N_STATE9) if i not in (12, 13, 14, 15)]  # (yaw, position: neutral)
+        A = np.empty((len(keep), len(keep)))
+        for j, s in enumerate(keep):
+            h = 1e-6 * max(1.0, abs(X0[s]))
+            Xp, Xm = X0.copy(), X0.copy()
+            Xp[s] += h
+            Xm[s] -= h
+            A[:, j] = (d9.derivatives9(Xp, u, env, P9, model.extra)[keep]
+                       - d9.derivatives9(Xm, u, env, P9, model.extra)[keep]) / (2.0 * h)
+        lam, V = np.linalg.eig(A)
+        V = np.abs(V) / np.linalg.norm(V, axis=0)
+        share = V[keep.index(d9.IPHPC)] + V[keep.index(d9.IPPC)] / np.maximum(np.abs(lam), 1e-9)
+        share = np.where(np.abs(lam.imag) > 0.0, share, 0.0)
+        return float(abs(lam[int(np.argmax(share))].imag) / (2.0 * math.pi))
+
+
 
 LIBRARY: dict[str, Effect] = {e.name: e for e in (
     Wind(), Turbulence(), ActuatorLag(), ImuBias(), ImuMisalignment(), ThrustLine(), MassError(),

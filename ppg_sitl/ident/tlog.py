@@ -243,4 +243,5 @@ def read_tlog(path: str | Path, vehicle=None) -> Log:
     log.brake_rate = float(vehicle.brakes.rate_per_s) if vehicle is not None else 1.0
     log.source = src
     log.noise = {c: v for c, v in stated_noise(gps_acc, est_acc, bool(att)).items() if c in ch}
+    log.imu_source = kind  # (the IMU message the rows are: named by the diagnosis's notes)
     return log
