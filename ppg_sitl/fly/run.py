@@ -70,6 +70,7 @@ class VehicleRun:
         self.log = open(log_path, "w")  # noqa: SIM115 - closed in stop()
         self.cmd = [sys.executable, "-m", "ppg_sitl.cli", "run", *args]
         launch, env = child_launch(self.cmd)
+        env["PPG_SITL_FAST_EXIT"] = "1"  # (sitl.cli_run.FAST_EXIT_ENV) no interpreter teardown
         self.proc = subprocess.Popen(launch, stdout=self.log, stderr=subprocess.STDOUT, cwd=cwd,
                                      env=env, start_new_session=True)
         self._stopped = False

@@ -20,6 +20,8 @@ from ppg_sitl.sitl.cli_args import CliError
 
 #: most simultaneous instances (system ids 1..251)
 MAX_INSTANCE = 250
+#: set to 1 in a vehicle's environment: the process ends with os._exit once its logs are closed
+FAST_EXIT_ENV = "PPG_SITL_FAST_EXIT"
 
 
 def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -150,6 +152,14 @@ def run_main(args) -> int:
         "received %d, bad %d, other-system %d, rejected inputs %d",
         proc.t, c["steps"], c.get("wall_s", 0.0), c["deadline_misses"], c["late_max_ms"],
         c["received"], c["bad_packets"], c["other_system"], proc.mixer.rejected)
+    if os.environ.get(FAST_EXIT_ENV) == "1":
+        # a vehicle process started by fly (the variable is set for that child only): its logs
+        # are closed, so end here rather than tear the interpreter down (numba, numpy: 60-250 ms
+        # the caller waits for)
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(rc)
     return rc
 
 

@@ -11,8 +11,8 @@ and SIGTERM end the loop after the step in progress; ``duration_s`` ends it
 at that simulated time.
 
 While the process is paused (parameter SIM_PAUSE = 1, ``run --start-paused``) the loop does no
-step: every PAUSE_POLL_S of wall time it receives and serves what came (parameters, missions,
-commands: the protocols' timers run too) and once a wall second it sends a HEARTBEAT, so the
+step: it receives and serves what came as it comes (waiting up to PAUSE_POLL_S of wall time on
+the links' sockets; parameters, missions, commands: the protocols' timers run too) and once a wall second it sends a HEARTBEAT, so the
 simulated clock stays where it is (SYSTEM_TIME, time_boot_ms, time_usec do not move) until
 SIM_PAUSE is set to 0.  SIM_PAUSE_AT = T holds it when it reaches simulated time T (a script runs
 the clock to T: SIM_PAUSE_AT T, SIM_PAUSE 0, then waits for PARAM_VALUE SIM_PAUSE 1).  The first step after the release is the step the clock stood at; in real
@@ -24,6 +24,7 @@ from __future__ import annotations
 import gc
 import logging
 import math
+import select
 import signal
 import time
 
@@ -137,7 +138,19 @@ class RunLoop:
             if p.logs.tlog is not None:
                 p.logs.flush(now)
             if p.paused:
-                time.sleep(PAUSE_POLL_S)
+                self._wait_input(PAUSE_POLL_S)
+
+    def _wait_input(self, timeout: float) -> None:
+        """Sleep until a datagram arrives on one of the links (or ``timeout``): a request while
+        paused (an upload item, a command, SIM_PAUSE) is served at once, not on the next poll."""
+        try:
+            socks = [ep.sock for ep in self.p.links.endpoints]
+            if socks:
+                select.select(socks, [], [], timeout)
+                return
+        except (AttributeError, OSError, ValueError):  # a stand-in's links, a closed socket
+            pass
+        time.sleep(timeout)
 
     def _report_misses(self) -> None:
         """Every 10 s: late steps go to the log; more than 1 % late also to the GCS."""
