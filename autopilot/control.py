@@ -13,6 +13,10 @@
   - AP_HDG_KROLL p (payload roll rate, low-passed) adds damping to the lateral swing (~9 s period)
   that heading and yaw-rate feedback take away, and a roll-angle term - AP_HDG_KPHI phi (payload
   roll) damps it further (the five heading gains are designed together, autopilot/gains.py).
+  The brake difference (feed-forward and feedback) then passes a notch at the relative-yaw mode
+  (AP_HDG_NOTCH rad/s, damping AP_HDG_NZETA; 0 turns it off): that mode is driven hard by the
+  brake difference, and whatever of the loop's noise and set-point wiggle lay at its frequency
+  rang it on straight legs (a 1.25 s yaw-rate ripple).
 
 I-PD: the set point enters through the integrator; the proportional and derivative parts act
 on the measured output, so a set-point step does not kick the actuators.  The proportional
@@ -131,6 +135,8 @@ class Controller:
         self.r_f1 = self.r_f = 0.0
         self.p_f = 0.0
         self.rr_f1 = self.rr_f = 0.0
+        self.n_ic1 = self.n_ic2 = 0.0  #: the brake-difference notch's two integrator states
+        self._n_key = None
         self.psi_ref = 0.0  #: the heading reference after the turn-rate limit
         self.psi_ref_rate = 0.0
         self.thrust_N = 0.0
@@ -229,6 +235,8 @@ class Controller:
         self.rr_f += c * (self.rr_f1 - self.rr_f)
         dr = (self.heading_rate_ff * r_ff + self.i_hdg - g.hdg_kp * wrap_pi(self.psi_f - self.p_hdg)
               - g.hdg_kd * (self.r_f - self.rr_f) - g.hdg_roll_damper * self.p_f - g.hdg_roll_gain * nav.roll)
+        if g.hdg_notch_rad_s > 0.0:
+            dr = self._notch(dr, dt)
         full = g.max_deflection
         # mixing: the difference (heading) has priority over the sum (speed): a brake that would
         # go below zero or beyond full travel shifts both, so delta_r survives as long as it fits
@@ -265,6 +273,30 @@ class Controller:
         cmd = ActuatorCommand(dl_c / full, dr_c / full, throttle, "autopilot")
         self.last = cmd
         return cmd
+
+    def _notch(self, x: float, dt: float) -> float:
+        """The brake-difference command through the notch at AP_HDG_NOTCH (rad/s), damping
+        AP_HDG_NZETA: (s^2 + w^2) / (s^2 + 2 zeta w s + w^2), discretised by the trapezoidal rule
+        with the frequency pre-warped (a state-variable filter: exact zero at w for any dt)."""
+        g = self.gains
+        if dt <= 0.0:
+            return x - 2.0 * g.hdg_notch_zeta * self.n_ic1 if self._n_key is not None else x
+        key = (dt, g.hdg_notch_rad_s, g.hdg_notch_zeta)
+        if key != self._n_key:
+            gg = math.tan(0.5 * g.hdg_notch_rad_s * dt)
+            k = 2.0 * g.hdg_notch_zeta
+            a1 = 1.0 / (1.0 + gg * (gg + k))
+            if self._n_key is None:  # engage at rest on the present command (no step through the notch)
+                self.n_ic1, self.n_ic2 = 0.0, x
+            self._n_key = key
+            self._n_a = (a1, gg * a1, gg * gg * a1, k)
+        a1, a2, a3, k = self._n_a
+        v3 = x - self.n_ic2
+        v1 = a1 * self.n_ic1 + a2 * v3
+        v2 = self.n_ic2 + a2 * self.n_ic1 + a3 * v3
+        self.n_ic1 = 2.0 * v1 - self.n_ic1
+        self.n_ic2 = 2.0 * v2 - self.n_ic2
+        return x - k * v1
 
     # ---------------------------------------------------------------- motor map
     def _thrust(self, s: float, V: float, rho: float) -> float:

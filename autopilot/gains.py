@@ -19,13 +19,35 @@ speed loop's Kp is then capped at de* / sigma_u (the brake sum's trim margin abo
 the noise of the u_c estimate): beyond, noise is clipped at the stop and rectified into brake.
 
 The heading loop adds roll-rate and roll-angle feedback to the I-PD (delta_r = ... - k_roll p_f -
-k_phi phi); its five gains give the closed lateral loop (eq. 54 lateral payload states, brake lag,
-the loop's low-passes) its largest degree of stability, with a small penalty on the gains' size
-(``_lateral_design``); the turn-rate feed-forward is the inverse steady yaw-rate gain of the plant
-with the roll feedback closed, from the nonlinear model's steady turns (``_turn_rate_ff``; the
-linear model's value is kept in the design record).  Calm paper scenario with the estimator in the loop: heading within
-0.5 deg and u_c within 0.13 m/s after 30 s (the LQ servo on heading and rates alone reached a
-degree of stability of ~0.08 1/s and left ~4 deg and ~0.25 m/s).
+k_phi phi), and the whole brake-difference command passes a notch N(s) = (s^2 + wn^2) / (s^2 +
+2 zeta wn s + wn^2) at the payload's relative-yaw mode (``_relative_yaw_mode``: 5.04 rad/s, zeta
+0.03, a 1.25 s period; ``Weights.notch_zeta`` 0.5).  That mode is the payload twisting under the
+canopy, which the canopy does not share, and the brake difference drives it hard (B row r_pc:
+-408 per unit delta_r); the loop's noise and the guidance's set-point wiggle (the L1 law reads the
+payload's velocity, which carries the mode) reached it through every term, ringing it at its
+own frequency on straight legs.  The five gains give the closed lateral loop (eq. 54 lateral
+payload states, brake lag, the loop's low-passes, the notch) its largest degree of stability
+over every mode but the relative-yaw pair, which the notch leaves to the plant (held no less
+damped than in open loop), with a penalty ``Weights.gain_penalty`` on the gains' size
+(``_lateral_design``); all five come out positive.  The previous design (no notch, the pair
+included, penalty 0.01) spent the gains on that pair instead: its real part tied the slowest
+modes at -0.178 (-0.163 open loop), which through the double low-pass of the yaw rate (127 deg
+of lag at 5 rad/s) took KD -0.12; leaving the pair out, KD comes out +0.015.  KROLL came out
+negative (-0.27, and -0.14 in the searches without the pair at that penalty: with KPHI it then
+feeds the roll angle back with a lag, a phase choice for the 9 s swing); with the penalty 0.3 both
+are small and positive.  That loop had its phase crossover at the mode, 4.8 rad/s (gain margin
+13.7 dB; phase margin 24 deg at 0.96 rad/s); now the phase margin is 47 deg at 1.1 rad/s and there
+is no phase crossover (``_lateral_margins``, in the design record and `ppg-sitl gains`).
+
+The turn-rate feed-forward is the inverse steady yaw-rate gain of the plant with the roll
+feedback closed, from the nonlinear model's steady turns (``_turn_rate_ff``; the linear model's
+value is kept in the design record).
+
+Measured, calm air, seed 0 unless said (before -> after the notch design): payload yaw rate in
+the 0.5-1 Hz band on box.plan's straight legs 0.64 -> 0.16 deg/s RMS, brake difference there
+0.0026 -> 0.00034 (deflection); box.plan cross-track max/RMS 5.2/1.5 -> 4.9/1.4 m (seed 1:
+30.3/18.6 -> 5.5/1.8 m); the paper's 90 deg step (in process, seed 1) overshoot 7.5 -> 4.9 deg,
+within 2 deg after 23.0 -> 22.9 s, heading within 0.97 -> 0.52 deg after 30 s.
 
 ``Gains`` also carries what the controller needs to turn thrust and deflections into
 commands (motor curve, brake travel) and the feed-forward trim; everything maps to the AP_*
@@ -49,6 +71,7 @@ _PARAM = {
     "max_deflection": "AP_BRK_MAXDEF", "thrust_max_N": "AP_THR_MAX", "hdg_rate_tau_s": "AP_HDG_RTAU",
     "hdg_rate_ff": "AP_HDG_RFF", "ref_tau_s": "AP_REF_TAU", "hdg_rate_max": "AP_HDG_RMAX",
     "hdg_acc_max": "AP_HDG_AMAX", "hdg_roll_damper": "AP_HDG_KROLL", "hdg_roll_gain": "AP_HDG_KPHI",
+    "hdg_notch_rad_s": "AP_HDG_NOTCH", "hdg_notch_zeta": "AP_HDG_NZETA",
 }
 
 
@@ -81,6 +104,8 @@ class Gains:
     hdg_acc_max: float = 0.04
     hdg_roll_damper: float = 0.1  #: brake difference per rad/s of low-passed payload roll rate
     hdg_roll_gain: float = 0.0  #: brake difference per rad of payload roll angle
+    hdg_notch_rad_s: float = 0.0  #: notch on the brake difference at the relative-yaw mode (0: none)
+    hdg_notch_zeta: float = 0.5  #: the notch's damping (its width)
     info: dict = field(default_factory=dict, compare=False)  #: design record (trim, poles, costs)
 
     def to_params(self) -> dict[str, float]:
@@ -117,6 +142,12 @@ class Weights:
     roll_damper: float = 0.3  #: brake difference per rad/s of (low-passed) payload roll rate (AP_HDG_KROLL)
     rate_filter_s: float = 0.4  #: low-pass of the yaw rate in the heading loop's D part (AP_HDG_RTAU)
     speed_noise_m_s: float = 0.06  #: high-frequency noise of the u_c estimate (closed-loop runs: ~0.063)
+    #: the brake-difference notch at the payload's relative-yaw mode (``_relative_yaw_mode``), and its
+    #: damping (width); ``notch=False`` designs without it (AP_HDG_NOTCH 0)
+    notch: bool = True
+    notch_zeta: float = 0.5
+    #: weight of the heading gains' squared size in the lateral design's cost (1/s per gain^2)
+    gain_penalty: float = 0.3
 
 
 MARGIN = 0.08  #: prescribed degree of stability, 1/s (the relative-yaw mode is lightly damped)
@@ -255,7 +286,9 @@ def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: flo
     # servo with the heading, yaw-rate and roll-rate loops alone stalls at ~0.08 1/s, which leaves
     # a 90 deg turn ringing for a minute; the payload's roll angle is what damps the swing)
     At0 = lateral_design_model(Ap, Bp, _with(w, roll_damper=0.0))[0]
-    G_hdg, margin_lat, ev_lat = _lateral_design(At0, w)
+    yaw_mode = _relative_yaw_mode(Ap)
+    notch = abs(yaw_mode) if w.notch else 0.0
+    G_hdg, margin_lat, ev_lat = _lateral_design(At0, w, notch, yaw_mode if notch else None)
     ff_lin = _lateral_rate_ff(At0, w, G_hdg)
     ff_lat, ff_points = _turn_rate_ff(model, tr, G_hdg, alt_msl_m)
     # speed: the brake sum flies only ~0.013 above its lower stop at the trim, so the P part's response
@@ -273,6 +306,9 @@ def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: flo
         "poles_longitudinal": [complex(e) for e in ev_lon],
         "poles_lateral": [complex(e) for e in ev_lat],
         "lateral_degree_of_stability": margin_lat,
+        "relative_yaw_mode": {"eigenvalue": [yaw_mode.real, yaw_mode.imag], "rad_s": abs(yaw_mode),
+                              "zeta": -yaw_mode.real / abs(yaw_mode)},
+        "lateral_margins": _lateral_margins(At0, w, G_hdg, notch),
         "speed_kp_lq": float(G_lon[1, 1]),
         "hdg_rate_ff_linear": ff_lin,
         "hdg_rate_ff_turn_trims": ff_points,
@@ -290,6 +326,7 @@ def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: flo
         static_thrust_N=float(mot.static_thrust_N), zero_thrust_airspeed_m_s=float(mot.zero_thrust_airspeed_m_s),
         max_deflection=float(veh.brakes.max_deflection), thrust_max_N=float(mot.static_thrust_N),
         hdg_rate_tau_s=float(w.rate_filter_s),
+        hdg_notch_rad_s=float(notch), hdg_notch_zeta=float(w.notch_zeta),
         info=info,
     )
 
@@ -298,6 +335,19 @@ def _with(w: Weights, **changes) -> Weights:
     d = asdict(w)
     d.update(changes)
     return Weights(**d)
+
+
+def _relative_yaw_mode(Ap) -> complex:
+    """The eigenvalue (upper half plane) of the lateral payload-state model whose mode is most the
+    payload's yaw relative to the canopy (largest share of r_pc in its unit-normalised payload-state
+    eigenvector): ~-0.16 + 5.0j at u_c = 8 m/s, zeta 0.03, period 1.25 s."""
+    from ppg_sitl.analysis.linear import LAT_PAYLOAD, PAYLOAD_STATES
+
+    ti = [PAYLOAD_STATES.index(s) for s in LAT_PAYLOAD]
+    ev, V = np.linalg.eig(Ap[np.ix_(ti, ti)])
+    k = LAT_PAYLOAD.index("r_pc")
+    share = [abs(V[k, i]) / np.linalg.norm(V[:, i]) if ev[i].imag > 0 else -1.0 for i in range(len(ev))]
+    return complex(ev[int(np.argmax(share))])
 
 
 def _ipd_poles(A, B, C, Cd, G) -> np.ndarray:
@@ -314,35 +364,94 @@ _LAT_STARTS = ((0.026, 0.023, 0.033, 0.3, 0.0), (0.01, 0.05, 0.05, 0.1, 0.0), (0
                (0.026, 0.023, 0.033, 0.3, -0.05), (0.01, 0.05, 0.05, 0.1, -0.05), (0.003, 0.02, 0.01, 0.0, -0.05))
 
 
-def _lateral_closed(At0, w: Weights, gains) -> np.ndarray:
+def _lateral_closed(At0, w: Weights, gains, notch_rad_s: float = 0.0) -> np.ndarray:
     """The heading loop closed: plant At0 (:func:`lateral_design_model` without the roll damper),
-    delta_r = ki z - kp psi_f - kd r_f - kroll p_f - kphi phi_p, z' = psi_r - psi_f."""
+    delta_r = N(s) (ki z - kp psi_f - kd r_f - kroll p_f - kphi phi_p), z' = psi_r - psi_f, with
+    N(s) = (s^2 + wn^2) / (s^2 + 2 zeta wn s + wn^2) the notch at ``notch_rad_s`` (0: none; damping
+    ``w.notch_zeta``).  States: At0's, then the notch's two (when present), then the integrator z."""
     ki, kp, kd, kroll, kphi = gains
-    A = At0.copy()
+    n0 = At0.shape[0]
+    nn = 2 if notch_rad_s > 0.0 else 0
+    n = n0 + nn + 1
+    A_cl = np.zeros((n, n))
+    A_cl[:n0, :n0] = At0
+    c = np.zeros(n)  # the raw command, a row over the closed loop's states
+    c[9], c[10], c[11], c[3], c[n - 1] = -kp, -kd, -kroll, -kphi, ki
     b = 1.0 / w.brake_tau_s
-    A[7, 9] -= kp * b
-    A[7, 10] -= kd * b
-    A[7, 11] -= kroll * b
-    A[7, 3] -= kphi * b
-    n = A.shape[0]
-    A_cl = np.zeros((n + 1, n + 1))
-    A_cl[:n, :n] = A
-    A_cl[7, n] = ki * b
-    A_cl[n, 9] = -1.0
+    if nn:
+        z1, z2 = n0, n0 + 1
+        wn, k = notch_rad_s, 2.0 * w.notch_zeta
+        A_cl[z1, z2] = 1.0
+        A_cl[z2, z1] = -wn * wn
+        A_cl[z2, z2] = -k * wn
+        A_cl[z2, :] += c
+        c = c.copy()
+        c[z2] -= k * wn
+    A_cl[7, :] += b * c
+    A_cl[n - 1, 9] = -1.0
     return A_cl
 
 
-def _lateral_design(At0, w: Weights):
+def _lateral_margins(At0, w: Weights, gains, notch_rad_s: float = 0.0) -> dict:
+    """Stability margins of the heading loop broken at the brake-difference command (the servo's
+    input): L(s) = -c (sI - A_ol)^-1 b over 0.01-100 rad/s.  Returns the phase margin (deg: the
+    smallest angle between L and -1 over all gain crossovers |L| = 1) and where, and the gain
+    margin (dB: the smallest gain change, up or down, that puts L on -1 at a phase crossover)
+    and where."""
+    A_cl = _lateral_closed(At0, w, gains, notch_rad_s)
+    n = A_cl.shape[0]
+    b = 1.0 / w.brake_tau_s
+    A_ol = A_cl.copy()
+    A_ol[7, :] = 0.0
+    A_ol[7, :At0.shape[0]] = At0[7, :]
+    c = (A_cl[7, :] - A_ol[7, :]) / b  # the (notched) command
+    bv = np.zeros(n)
+    bv[7] = b
+    wgrid = np.logspace(-2, 2, 4000)
+    L = np.array([-c @ np.linalg.solve(1j * om * np.eye(n) - A_ol, bv) for om in wgrid])
+    mag, ph = np.abs(L), np.unwrap(np.angle(L))
+    out = {"phase_margin_deg": None, "gain_crossover_rad_s": None,
+           "gain_margin_db": None, "phase_crossover_rad_s": None}  # None: no crossover
+    for k in range(len(wgrid) - 1):
+        if (mag[k] - 1.0) * (mag[k + 1] - 1.0) <= 0.0:
+            pm = 180.0 - abs((math.degrees(ph[k]) + 180.0) % 360.0 - 180.0)
+            if out["phase_margin_deg"] is None or pm < out["phase_margin_deg"]:
+                out["phase_margin_deg"], out["gain_crossover_rad_s"] = pm, float(wgrid[k])
+        a0 = (math.degrees(ph[k]) + 180.0) % 360.0
+        a1 = (math.degrees(ph[k + 1]) + 180.0) % 360.0
+        if abs(a1 - a0) < 180.0 and (a0 - 180.0) * (a1 - 180.0) <= 0.0 and mag[k] > 0.0:
+            gm = abs(20.0 * math.log10(mag[k]))
+            if out["gain_margin_db"] is None or gm < out["gain_margin_db"]:
+                out["gain_margin_db"], out["phase_crossover_rad_s"] = gm, float(wgrid[k])
+    return out
+
+
+def _lateral_design(At0, w: Weights, notch_rad_s: float = 0.0, yaw_mode: complex | None = None):
     """(ki, kp, kd, kroll, kphi) giving the closed heading loop its largest degree of stability (the
-    slowest pole's decay rate), from fixed starting points (deterministic); a small penalty on the
-    gains' size picks the gentlest of near-equal designs.  Returns (gains, degree, eigenvalues)."""
+    slowest pole's decay rate), from fixed starting points (deterministic), with a penalty
+    ``w.gain_penalty`` on the gains' size (it picks the gentlest of near-equal designs, and bounds
+    how much sensor noise the loop feeds to the brakes).
+
+    With the notch (``yaw_mode``: the open-loop relative-yaw eigenvalue) the pole pair nearest that
+    mode is left out of the degree of stability: the notch takes the loop off it, so it keeps about
+    the plant's own damping whatever the gains; it is only held no less damped than in open loop.
+    Without that exclusion the search spends the gains on moving that pair: its real part ties with
+    the slowest modes (-0.178 with the previous design, -0.163 in open loop), and the design that
+    does so (KD -0.12, KROLL -0.27 without the notch) injects noise at the mode.
+    Returns (gains, degree, eigenvalues)."""
     from scipy.optimize import minimize
 
     def slowest(g):
-        return float(np.max(np.linalg.eigvals(_lateral_closed(At0, w, g)).real))
+        ev = np.linalg.eigvals(_lateral_closed(At0, w, g, notch_rad_s))
+        if yaw_mode is None:
+            return float(np.max(ev.real))
+        i = int(np.argmin(np.abs(ev - yaw_mode)))
+        j = int(np.argmin(np.abs(ev - np.conj(yaw_mode))))
+        rest = np.delete(ev, [i, j] if i != j else [i])
+        return float(np.max(rest.real)) + 10.0 * max(0.0, float(ev[i].real) - yaw_mode.real)
 
     def cost(g):
-        return slowest(g) + 1e-2 * float(np.dot(g, g))
+        return slowest(g) + w.gain_penalty * float(np.dot(g, g))
 
     best = None
     for g0 in _LAT_STARTS:
@@ -351,7 +460,7 @@ def _lateral_design(At0, w: Weights):
         if best is None or r.fun < best.fun:
             best = r
     g = best.x
-    return g, -slowest(g), np.linalg.eigvals(_lateral_closed(At0, w, g))
+    return g, -slowest(g), np.linalg.eigvals(_lateral_closed(At0, w, g, notch_rad_s))
 
 
 def _lateral_rate_ff(At0, w: Weights, gains) -> float:

@@ -50,10 +50,10 @@ CONTROL_DEFS: list[ParamDef] = [
     ParamDef("AP_SPD_KP", -0.221946, -10.0, 10.0, "speed I-PD: gain on u_c (brake sum per m/s)", "s/m"),
     ParamDef("AP_SPD_KD", 0.0, -10.0, 10.0, "speed I-PD: gain on du_c/dt", "s^2/m"),
     ParamDef("AP_BRK_FF", 0.0133167, 0.0, 2.0, "brake-sum feed-forward (trim delta_L + delta_R)"),
-    ParamDef("AP_HDG_KI", 0.0800190, -10.0, 10.0, "heading I-PD: integral gain (brake difference per rad s)",
+    ParamDef("AP_HDG_KI", 0.103947, -10.0, 10.0, "heading I-PD: integral gain (brake difference per rad s)",
              "1/(rad s)"),
-    ParamDef("AP_HDG_KP", 0.0477270, -10.0, 10.0, "heading I-PD: gain on heading", "1/rad"),
-    ParamDef("AP_HDG_KD", -0.119799, -10.0, 10.0, "heading I-PD: gain on yaw rate", "s/rad"),
+    ParamDef("AP_HDG_KP", 0.144491, -10.0, 10.0, "heading I-PD: gain on heading", "1/rad"),
+    ParamDef("AP_HDG_KD", 0.0211421, -10.0, 10.0, "heading I-PD: gain on yaw rate", "s/rad"),
     ParamDef("AP_HDG_EMAX", 0.3, 0.05, 3.2, "heading error clip at the integrator", "rad"),
     ParamDef("AP_THR_STATIC", 400.0, 1.0, 10000.0, "motor: static thrust at full throttle", "N"),
     ParamDef("AP_THR_V0", 25.0, 1.0, 200.0, "motor: zero-thrust airspeed at full throttle", "m/s"),
@@ -62,12 +62,15 @@ CONTROL_DEFS: list[ParamDef] = [
     ParamDef("AP_HDG_RMAX", 0.2, 0.01, 1.0, "heading loop: turn-rate limit of the reference", "rad/s"),
     ParamDef("AP_HDG_AMAX", 0.04, 0.001, 10.0, "heading loop: turn-rate change limit of the reference",
              "rad/s^2"),
-    ParamDef("AP_HDG_KROLL", -0.274001, -10.0, 10.0, "heading loop: roll damper (brake difference per rad/s of "
+    ParamDef("AP_HDG_KROLL", 0.0108191, -10.0, 10.0, "heading loop: roll damper (brake difference per rad/s of "
              "payload roll rate)", "s/rad"),
-    ParamDef("AP_HDG_KPHI", 0.360550, -10.0, 10.0, "heading loop: roll-angle gain (brake difference per rad "
+    ParamDef("AP_HDG_KPHI", 0.466026, -10.0, 10.0, "heading loop: roll-angle gain (brake difference per rad "
              "of payload roll)", "1/rad"),
+    ParamDef("AP_HDG_NOTCH", 5.03724, 0.0, 100.0, "heading loop: notch on the brake difference at the payload's "
+             "relative-yaw mode (0: none)", "rad/s"),
+    ParamDef("AP_HDG_NZETA", 0.5, 0.05, 2.0, "heading loop: damping (width) of the brake-difference notch"),
     ParamDef("AP_HDG_RTAU", 0.4, 0.0, 5.0, "heading loop: low-pass of heading and yaw rate", "s"),
-    ParamDef("AP_HDG_RFF", 0.838758, 0.0, 10.0, "heading loop: brake difference per rad/s of turn-rate demand",
+    ParamDef("AP_HDG_RFF", 0.857036, 0.0, 10.0, "heading loop: brake difference per rad/s of turn-rate demand",
              "s/rad"),
     ParamDef("AP_REF_TAU", 10.0, 0.0, 1000.0, "I-PD: lag of the proportional parts' zeros behind the set "
              "points (0: PI-D)", "s"),

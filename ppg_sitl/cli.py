@@ -271,6 +271,11 @@ def cmd_gains(args) -> int:
     for k in ("poles_longitudinal", "poles_lateral"):
         slow = sorted(info[k], key=lambda c: c.real, reverse=True)[:4]
         print(f"  {k}: " + ", ".join(f"{c.real:.3f}{c.imag:+.3f}j" for c in slow) + " ...")
+    ym, lm = info["relative_yaw_mode"], info["lateral_margins"]
+    pm, gm = lm["phase_margin_deg"], lm["gain_margin_db"]
+    print(f"  relative-yaw mode {ym['rad_s']:.3f} rad/s, zeta {ym['zeta']:.3f} (notched); heading loop at the "
+          f"brake command: phase margin {pm if pm is None else round(pm, 1)} deg at {lm['gain_crossover_rad_s'] or 0:.3g}"
+          f" rad/s, gain margin {'none' if gm is None else f'{gm:.1f} dB'}")
     return 0
 
 

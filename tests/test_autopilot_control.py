@@ -10,8 +10,9 @@ run is the same to the last digit (the loops fly through the air: heading, air-r
 barometric altitude; the vehicle starts in the air mass).  With 3 m/s + moderate turbulence the
 bounds are reported and checked with a margin (below).
 
-Heading step: the 90 deg turn runs ~8 deg past the new heading (22.8 deg with the
-linear model's turn-rate feed-forward, AP_HDG_RFF 0.98; now 0.84 from the steady-turn trims).
+Heading step: the 90 deg turn runs ~5 deg past the new heading and is within 2 deg after 23 s
+(7.5 deg before the notched heading design; 22.8 deg with the linear model's turn-rate
+feed-forward, AP_HDG_RFF 0.98; now 0.86 from the steady-turn trims).
 
 Loiter (fly_loiter_scenario: the interop tests' mission, 60 m circle): every point of the turn
 after 25 s within 10 % of the radius; measured calm seeds 1, 2: 58.5-60.8 / 58.2-61.4 m (was
@@ -175,3 +176,30 @@ def test_trim_thrust_feedforward_gives_trim_throttle():
     cmd = c.update(0.02, _nav(airspeed_m_s=8.39, alt_msl_m=0.0, alt_rate_m_s=0.0), Setpoint(0.0, 8.0, 0.0))
     # the motor curve at that throttle gives the feed-forward thrust
     assert c._thrust(cmd.throttle, 8.39, 1.225) == pytest.approx(g.thrust_ff_N, rel=1e-9)
+
+
+def test_brake_difference_notch():
+    """The notch on the brake difference (AP_HDG_NOTCH, at the relative-yaw mode): unit gain far from
+    it, none at it, no transient when it engages on a steady command."""
+    g = Gains.default()
+    assert g.hdg_notch_rad_s > 0.0
+    dt = 0.02
+    amp = {}
+    for w in (0.1, 1.0, g.hdg_notch_rad_s, 50.0):
+        c = Controller(g)
+        y = [c._notch(0.05 + 0.01 * math.sin(w * k * dt), dt) for k in range(6000)]
+        late = y[3000:]
+        amp[w] = (max(late) - min(late)) / 2.0 / 0.01
+        assert sum(late) / len(late) == pytest.approx(0.05, rel=0.02)  # unit DC gain (the window
+        # holds no whole number of the slowest periods: the sine leaves up to ~1e-3 in the mean)
+    assert amp[0.1] == pytest.approx(1.0, abs=0.01) and amp[50.0] == pytest.approx(1.0, abs=0.02)
+    assert amp[g.hdg_notch_rad_s] < 1e-3
+    c = Controller(g)
+    assert all(c._notch(0.03, dt) == pytest.approx(0.03, rel=1e-12) for _ in range(100))
+    # 0 turns it off: the command passes unchanged
+    off = Controller(Gains.from_params({"AP_HDG_NOTCH": 0.0}))
+    on = Controller(g)
+    nav, sp = _nav(yaw=0.1), Setpoint(100.0, 8.0, 0.3)
+    a = [off.update(dt, nav, sp) for _ in range(5)][-1]
+    b = [on.update(dt, nav, sp) for _ in range(5)][-1]
+    assert a.brake_right - a.brake_left != b.brake_right - b.brake_left

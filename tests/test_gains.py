@@ -76,8 +76,18 @@ def test_design_reproduces_the_default_parameters(model):
     # closed loop stable with the prescribed margin, at the design point
     for key in ("poles_longitudinal", "poles_lateral"):
         assert max(c.real for c in g.info[key]) < -0.05
-    # signs: thrust climbs, brake slows, right brake turns right
+    # signs: thrust climbs, brake slows, right brake turns right; the heading loop's rate and roll
+    # terms damp (positive), its notch sits on the relative-yaw mode, and the loop has margins
     assert g.alt_ki > 0 and g.spd_ki < 0 and g.hdg_ki > 0
+    assert min(g.hdg_kp, g.hdg_kd, g.hdg_roll_damper, g.hdg_roll_gain) > 0
+    ym = g.info["relative_yaw_mode"]
+    assert g.hdg_notch_rad_s == pytest.approx(ym["rad_s"], rel=1e-9) and ym["zeta"] < 0.05
+    assert 4.5 < ym["rad_s"] < 5.5  # 1.25 s (paper Table 1: relative yawing 5.03 rad/s)
+    lm = g.info["lateral_margins"]
+    assert lm["phase_margin_deg"] >= 40.0 and lm["gain_margin_db"] is None  # no phase crossover
+    # the relative-yaw pair keeps at least its open-loop damping under the notched loop
+    pair = max(g.info["poles_lateral"], key=lambda c: -abs(c - complex(*ym["eigenvalue"])))
+    assert pair.real <= ym["eigenvalue"][0] + 1e-9
     assert g.thrust_ff_N == pytest.approx(200.4, abs=0.1)
 
 
