@@ -8,13 +8,19 @@ Both fly 600 s at 400 Hz and write a CSV row at 50 Hz:
   (``pip install .[bench]``) with ``fdm.run()``, writing 29 properties per row.
 
 The two are run alternately (``--repeat`` times each) so that the machine's load hits both
-alike; the medians of the wall-clock process times are printed with their ratio.
+alike; the medians of the wall-clock process times are printed with their ratio, and where our
+process spends its time (median per part, from the stamps ``simulate`` writes to
+$PPG_SITL_TIMES in those same runs): start + imports, kernel load (numba's start-up and the
+cached compiled loop), trim, loop (the CSV rows of each block written meanwhile), the last
+block's write, exit.
 Usage: ``python benchmarks/bench_simulate.py [--repeat 5] [--duration 600]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import statistics
 import subprocess
 import sys
@@ -60,10 +66,24 @@ with open(out, "w", newline="") as fh:
 '''
 
 
-def _time(cmd, cwd) -> float:
+def _time(cmd, cwd, env=None) -> float:
     t0 = time.perf_counter()
-    subprocess.run(cmd, cwd=cwd, check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(cmd, cwd=cwd, check=True, stdout=subprocess.DEVNULL, env=env)
     return time.perf_counter() - t0
+
+
+PARTS = [("start + imports", "launch", "imported"), ("kernel load", "imported", "kernels"),
+         ("trim", "kernels", "trim"), ("loop", "trim", "loop"), ("last write", "loop", "write"),
+         ("exit", "write", "end")]
+
+
+def _time_ours(cmd, cwd, stamps) -> tuple[float, dict]:
+    """One timed run of ours, with the wall-clock stamps it writes (and launch / end)."""
+    env = dict(os.environ, PPG_SITL_TIMES=str(stamps))
+    launch = time.time()
+    wall = _time(cmd, cwd, env)
+    t = {"launch": launch, "end": time.time(), **json.loads(Path(stamps).read_text())}
+    return wall, {name: t[b] - t[a] for name, a, b in PARTS}
 
 
 def main(argv=None) -> int:
@@ -80,9 +100,11 @@ def main(argv=None) -> int:
         jsb_cmd = [str(exe), str(script), f"{a.duration:g}", "j.csv"]
         _time(ours_cmd, d)       # warm the numba cache and the file cache, not counted
         _time(jsb_cmd, d)
-        ours, jsb = [], []
+        ours, jsb, parts = [], [], []
         for _ in range(a.repeat):
-            ours.append(_time(ours_cmd, d))
+            wall, p = _time_ours(ours_cmd, d, Path(d) / "times.json")
+            ours.append(wall)
+            parts.append(p)
             jsb.append(_time(jsb_cmd, d))
         rows_ours = sum(1 for _ in open(Path(d) / "x.csv")) - 1
         rows_jsb = sum(1 for _ in open(Path(d) / "j.csv")) - 1
@@ -93,6 +115,8 @@ def main(argv=None) -> int:
     print(f"  JSBSim paraglider script             {mj:6.2f}   ({rows_jsb} rows)  "
           f"runs {' '.join(f'{x:.2f}' for x in jsb)}")
     print(f"  ratio ours / JSBSim: {mo / mj:.2f}")
+    print("  ours, median per part (s): " + ", ".join(
+        f"{name} {statistics.median(p[name] for p in parts):.2f}" for name, _, _ in PARTS))
     return 0
 
 

@@ -153,9 +153,13 @@ def cmd_modes(args) -> int:
 
 # --- simulate ------------------------------------------------------------------
 def cmd_simulate(args) -> int:
+    import os
+    import time
+
     from ppg_sitl.analysis import openloop
 
     model = _model(args.vehicle)
+    imported = time.time()
     inputs = None
     if args.input:
         try:
@@ -169,6 +173,9 @@ def cmd_simulate(args) -> int:
                                                output_rate_hz=args.rate, alt_msl_m=args.alt)
     except RuntimeError as exc:
         raise CliError(str(exc)) from None
+    if os.environ.get("PPG_SITL_TIMES"):  # the stamps benchmarks/bench_simulate.py reads
+        Path(os.environ["PPG_SITL_TIMES"]).write_text(json.dumps({"imported": imported,
+                                                                  **openloop.TIMES}))
     print(f"wrote {args.out} ({len(rows)} rows, {len(names)} columns)")
     if args.plot:
         openloop.plot(args.plot, names, rows, title=f"{model.vehicle.name}: "
@@ -364,11 +371,30 @@ def cmd_diagnose(args) -> int:
     return 0
 
 
+def _add_simulate_parser(sub) -> None:
+    s = sub.add_parser("simulate", help="open-loop run from the glide trim")
+    s.add_argument("--vehicle", default="default")
+    s.add_argument("--maneuver", default="differential-impulse",
+                   help="collective-impulse, differential-impulse, differential-wave, left-step, none")
+    s.add_argument("--input", help="CSV with columns t, thrust_N, delta_left, delta_right")
+    s.add_argument("--duration", type=ca.positive(SIMULATE_MAX_S, "duration"), default=20.0,
+                   help=f"s, <= {SIMULATE_MAX_S:g} (default 20)")
+    s.add_argument("--rate", type=ca.positive(1000.0, "rate"), default=50.0, help="output rate, Hz (default 50)")
+    s.add_argument("--alt", type=ca.altitude, default=1000.0, help="altitude MSL, m (default 1000)")
+    s.add_argument("--out", default="simulate.csv")
+    s.add_argument("--plot", help="write a PNG of the response")
+    s.set_defaults(func=cmd_simulate)
+
+
+def _top_parser():
+    p = ca.Parser(prog="ppg-sitl", description="UAV powered paraglider SITL (Ochi & Watanabe 2011)")
+    return p, p.add_subparsers(dest="verb", required=True)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from ppg_sitl.config.vehicle import VEHICLE_DIR
 
-    p = ca.Parser(prog="ppg-sitl", description="UAV powered paraglider SITL (Ochi & Watanabe 2011)")
-    sub = p.add_subparsers(dest="verb", required=True)
+    p, sub = _top_parser()
 
     try:
         from ppg_sitl.sitl.cli_run import add_run_parser
@@ -398,18 +424,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--matrices", action="store_true", help="also print A, B, T")
     m.set_defaults(func=cmd_modes)
 
-    s = sub.add_parser("simulate", help="open-loop run from the glide trim")
-    s.add_argument("--vehicle", default="default")
-    s.add_argument("--maneuver", default="differential-impulse",
-                   help="collective-impulse, differential-impulse, differential-wave, left-step, none")
-    s.add_argument("--input", help="CSV with columns t, thrust_N, delta_left, delta_right")
-    s.add_argument("--duration", type=ca.positive(SIMULATE_MAX_S, "duration"), default=20.0,
-                   help=f"s, <= {SIMULATE_MAX_S:g} (default 20)")
-    s.add_argument("--rate", type=ca.positive(1000.0, "rate"), default=50.0, help="output rate, Hz (default 50)")
-    s.add_argument("--alt", type=ca.altitude, default=1000.0, help="altitude MSL, m (default 1000)")
-    s.add_argument("--out", default="simulate.csv")
-    s.add_argument("--plot", help="write a PNG of the response")
-    s.set_defaults(func=cmd_simulate)
+    _add_simulate_parser(sub)
 
     c = sub.add_parser("calibrate", help="fit the default vehicle to the paper's figures")
     c.add_argument("--initial", default=str(VEHICLE_DIR / "default.yaml"),
@@ -478,7 +493,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["simulate"]:
+        # that verb's parser alone: the others' (run's imports the SITL process modules) cost
+        # `simulate`, a benchmarked whole process (issue 7), 0.05-0.1 s of its start
+        parser, sub = _top_parser()
+        _add_simulate_parser(sub)
+    else:
+        parser = build_parser()
     args = parser.parse_args(argv)
     return ca.main_exit(args.func, args, args.verb)
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -123,12 +124,10 @@ def simulate(model: Model, duration_s: float, maneuver: str = "differential-impu
     extensions give a relative-roll joint (``k_roll`` > 0) flies the 9-DOF model of
     :mod:`ppg_sitl.model.dynamics9`.
     """
+    _stamp("start")
     ext = model.vehicle.extensions
     wind = np.array([ext.wind_n_m_s, ext.wind_e_m_s, ext.wind_d_m_s], float)
-    trim = trim_glide(model, alt_msl_m=alt_msl_m)
-    X = trim.X.copy()
-    X[0:3] += C_bn(X[10], X[11], X[12]) @ wind  # the glide is air-relative; the state is inertial
-    env = model.env(alt_msl_m, wind_ned=wind)
+    env = model.env(alt_msl_m, wind_ned=wind)  # the first compiled call: numba's own start-up
     dt = model.dt
     n = int(round(duration_s / dt))
     every = max(1, int(round(1.0 / (output_rate_hz * dt))))
@@ -141,7 +140,7 @@ def simulate(model: Model, duration_s: float, maneuver: str = "differential-impu
     k_roll = float(getattr(ext, "k_roll", 0.0) or 0.0)
     nine = k_roll > 0.0
     P = d9.pack9(model.P, k_roll, float(getattr(ext, "c_roll", 0.0) or 0.0)) if nine else model.P
-    X0 = d9.state9(X) if nine else X
+    nx = d9.N_STATE9 if nine else N_STATE
     xp = np.zeros(loop.N_XP)
     xp[loop.XP_BRAKE_TAU] = ext.brake_tau_s
     xp[loop.XP_MOTOR_TAU] = ext.motor_tau_s
@@ -152,11 +151,20 @@ def simulate(model: Model, duration_s: float, maneuver: str = "differential-impu
     n_rows = n // every + 1
     names = COLUMNS + (COLUMNS9 if nine else [])
     rows = np.empty((n_rows, len(names)))
-    rec = np.empty((n_rows, 3 + len(X0) + loop.N_CH))  # the loop's records: u, X, channels
+    rec = np.empty((n_rows, 3 + nx + loop.N_CH))  # the loop's records: u, X, channels
     t_rows = t[::every]
     P = np.ascontiguousarray(P)
     base = np.ascontiguousarray(model.extra, float)
     act = np.array([U[0, 1], U[0, 2], U[0, 0]])  # the lagged inputs start at the first ones
+    # no sample (i0 = i1): loads the cached compiled loop now, so that its time shows apart
+    loop.run_inputs(np.zeros(nx), act.copy(), U, False, env, NO_GUST, P, xp, base, dt, 1, every, n,
+                    0, 0, nine, True, rec)
+    _stamp("kernels")
+    trim = trim_glide(model, alt_msl_m=alt_msl_m, cache=True)  # cached: the solve's bits, no scipy
+    X = trim.X.copy()
+    X[0:3] += C_bn(X[10], X[11], X[12]) @ wind  # the glide is air-relative; the state is inertial
+    X0 = d9.state9(X) if nine else X
+    _stamp("trim")
     # in blocks of whole output intervals; while the compiled loop (no GIL) runs block k + 1 in a
     # worker thread, ``sink`` (the CSV writer) formats block k
     block = every * max(1, CHUNK_STEPS // every)
@@ -169,11 +177,14 @@ def simulate(model: Model, duration_s: float, maneuver: str = "differential-impu
             raise RuntimeError(f"simulation left the model's domain at t = {t[code]:.2f} s")
         r0, r1 = (a + every - 1) // every, (b + every - 1) // every
         _rows(rec[r0:r1], t_rows[r0:r1], imu_rot, bias, nine, rows[r0:r1])
+        if b == n + 1:
+            _stamp("loop")
         return r0, r1
 
     if sink is None:
         for a, b in spans:
             run(a, b)
+        _stamp("write")
         return names, rows
     from concurrent.futures import ThreadPoolExecutor
 
@@ -185,11 +196,20 @@ def simulate(model: Model, duration_s: float, maneuver: str = "differential-impu
             if k + 1 < len(spans):
                 fut = pool.submit(run, *spans[k + 1])
             sink(names, rows[r0:r1])
+    _stamp("write")
     return names, rows
 
 
 CHUNK_STEPS = 16384  #: physics steps per block of simulate's compiled loop
 NO_GUST = np.zeros((0, 3))
+#: wall-clock stamps (time.time()) of the last :func:`simulate`: start, kernels (numba started,
+#: the compiled loop loaded), trim, loop (the last block computed), write (the last rows written);
+#: ``ppg-sitl simulate`` dumps them to $PPG_SITL_TIMES for benchmarks/bench_simulate.py
+TIMES: dict[str, float] = {}
+
+
+def _stamp(name: str) -> None:
+    TIMES[name] = time.time()
 
 
 def _rows(rec, t, imu_rot, bias, nine, rows) -> None:
