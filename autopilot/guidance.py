@@ -9,8 +9,10 @@ L1 / sqrt 2) it intercepts the track at 45 degrees (XT_INTERCEPT_RAD).
 The controller holds a heading, so the course wanted is turned into a heading by the wind triangle (crab): with
 airspeed V_a and the wind W, heading = course - asin(W_cross / V_a), W_cross
 the wind component to the right of the course.  Loiter circles: captured from
-outside along the tangent line (the turn begun LOITER_CAPTURE_S before the
-tangent point); on the circle a vector field, the tangent plus
+outside along a capture line, fixed when the capture begins: from where the
+vehicle is to its tangent point, flown as an L1 track (a cross gust is flown
+back onto the line, not carried to a new tangent line), the turn begun
+LOITER_CAPTURE_S before the tangent point; on the circle a vector field, the tangent plus
 atan(radial error / L1) inwards, a slow integral of the radial error, and a
 course-rate feed-forward V_g / R with V_g the wind triangle's ground speed
 along the tangent from a low-passed airspeed (as a heading rate: times
@@ -125,6 +127,7 @@ class Guidance:
         self._loiter_i = 0.0  #: integral of the loiter radial error (removes a steady offset)
         self._loiter_key = None
         self._loiter_on = False  #: on the circle (else flying the tangent line onto it)
+        self._capture_line = None  #: (start, tangent point) of the line flown onto the circle
 
     _t_prev = None
 
@@ -195,8 +198,10 @@ class Guidance:
         """A circle: (course wanted, radial error m (outside +), course-rate feed-forward).
 
         Capture from outside: the tangent line to the circle (a straight leg that meets the circle
-        in the loiter's direction), the turn begun LOITER_CAPTURE_S of flight before the tangent
-        point.  On the circle: a vector field, the tangent plus atan((e + i) / L1) inwards (e the
+        in the loiter's direction) from where the vehicle is when the capture begins, held as an L1
+        track (fixed: a gust across it is flown back, not followed by a new tangent line from
+        wherever it left the vehicle), the turn begun LOITER_CAPTURE_S of flight before the tangent
+        point (along the line, or straight on from where the vehicle is).  On the circle: a vector field, the tangent plus atan((e + i) / L1) inwards (e the
         radial error, i its slow integral), and the turn rate V_g / R fed forward, the course led
         by that rate times LOITER_LAG_S (the heading loop's lag behind a turning reference).
 
@@ -220,14 +225,26 @@ class Guidance:
         key = (c[0], c[1], r, direction)
         if key != self._loiter_key:
             self._loiter_key, self._loiter_i, self._loiter_on = key, 0.0, False
+            self._capture_line = None
         # on the circle once the tangent point is LOITER_CAPTURE_S ahead (or inside the circle);
         # off it again only when blown or steered well away (more than L1 outside)
-        lead = math.sqrt(max(d * d - r * r, 0.0))  # distance to the tangent point along the line
-        if not self._loiter_on and lead <= max(vg, 1.0) * LOITER_CAPTURE_S:
-            self._loiter_on = True
-        elif self._loiter_on and err > l1:
-            self._loiter_on, self._loiter_i = False, 0.0
+        lead = math.sqrt(max(d * d - r * r, 0.0))  # distance to the own tangent point, straight on
+        reach = max(vg, 1.0) * LOITER_CAPTURE_S
         if not self._loiter_on:
+            line = self._capture_line
+            if line is None:
+                line = self._capture_line = self._tangent_line(pos, c, r, direction)
+            if lead <= reach or (line is not None and self._line_left(pos, line) <= reach):
+                self._loiter_on, self._capture_line = True, None
+        elif err > l1:
+            self._loiter_on, self._loiter_i = False, 0.0
+            line = self._capture_line = self._tangent_line(pos, c, r, direction)
+        if not self._loiter_on:
+            if line is not None:
+                # the capture line, fixed when the capture began: from there to its tangent point,
+                # flown as a track (a gust across it is flown back onto it, not carried along)
+                course, _, _ = self.track(pos, vel, vg, line[0], line[1])
+                return course, err, 0.0
             # the tangent line: acos(r / d) inwards of the circle's tangent direction at the
             # vehicle's bearing (90 degrees far off, 0 on the circle); no turn to feed forward
             beta = math.acos(min(1.0, r / d))
@@ -240,6 +257,26 @@ class Guidance:
         corr = math.atan2(err + self._loiter_i, l1)
         course = wrap_pi(tangent + direction * corr + ff * LOITER_LAG_S)
         return course, err, ff
+
+    @staticmethod
+    def _tangent_line(pos, c, r, direction):
+        """The capture line from ``pos`` to its tangent point on the circle (the one met in the
+        loiter's direction), or None from inside or on the circle."""
+        dn, de = pos[0] - c[0], pos[1] - c[1]
+        d = math.hypot(dn, de)
+        if d <= r * 1.02:
+            return None
+        gt = math.atan2(de, dn) + direction * math.acos(r / d)  # bearing centre -> tangent point
+        return (pos[0], pos[1]), (c[0] + r * math.cos(gt), c[1] + r * math.sin(gt))
+
+    @staticmethod
+    def _line_left(pos, line) -> float:
+        """Distance left along the capture line to its tangent point."""
+        (an, ae), (tn, te) = line
+        L = math.hypot(tn - an, te - ae)
+        if L < 1e-6:
+            return 0.0
+        return ((tn - pos[0]) * (tn - an) + (te - pos[1]) * (te - ae)) / L
 
     # ------------------------------------------------------------------ update
     def update(self, nav, target: Target, pos_ne: tuple[float, float]) -> Setpoint:
