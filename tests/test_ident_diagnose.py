@@ -213,6 +213,23 @@ def test_diagnosis_against_the_fitted_overlay_finds_nothing_more(tmp_path, capsy
                  "--overlay", str(again)]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["cause"] == "none" and out["causes"] == [] and not again.exists(), out["candidates"][:2]
+    # against an overlay whose lags are longer than the log's, the fit shortens them (a change
+    # below zero), and the overlay it writes holds the log's own lags
+    import yaml
+
+    data = yaml.safe_load(ov.read_text())
+    data["extensions"].update(brake_tau_s=0.5, motor_tau_s=1.0)
+    longer, short = tmp_path / "longer.yaml", tmp_path / "short.yaml"
+    longer.write_text(yaml.safe_dump(data))
+    assert main(["diagnose", str(log), "--vehicle", str(longer), "--effects", "actuator_lag", "--json",
+                 "--no-progress", "--overlay", str(short)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["cause"] == "actuator_lag", out["candidates"]
+    ext = yaml.safe_load(short.read_text())["extensions"]
+    for p, own, truth in (("brake_tau_s", 0.5, 0.3), ("motor_tau_s", 1.0, 0.6)):
+        est = out["parameters"][p]
+        assert est["value"] < 0.0 and abs(own + est["value"] - truth) <= Z_MAX * est["sigma"], (p, est)
+        assert ext[p] == pytest.approx(own + est["value"], rel=1e-9)
 
 
 def test_turbulence_writes_an_overlay_that_then_explains_it(tmp_path, capsys):

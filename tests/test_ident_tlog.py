@@ -1,4 +1,5 @@
-"""A tlog recorded by ``ppg-sitl run`` with SIM_WIND_SPD/SIM_WIND_DIR is diagnosed as that wind."""
+"""A tlog recorded by ``ppg-sitl run`` with SIM_WIND_SPD/SIM_WIND_DIR is diagnosed as that wind, and
+the IMU turn-on biases the run drew (its truth CSV) as the imu_bias beside it."""
 
 from __future__ import annotations
 
@@ -21,10 +22,16 @@ def tlog(tmp_path_factory):
     d = tmp_path_factory.mktemp("windrun")
     cmd = [sys.executable, "-m", "ppg_sitl.cli", "run", "--speedup", "max", "--duration", "90",
            "--param", f"SIM_WIND_SPD={SPEED}", "--param", f"SIM_WIND_DIR={FROM_DEG}", "--seed", "2",
-           "--gcs-port", "0", "--api-port", "0", "--log-dir", str(d)]
+           "--gcs-port", "0", "--api-port", "0", "--log-dir", str(d), "--truth-log"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr
     return next(d.glob("*.tlog"))
+
+
+@pytest.fixture(scope="module")
+def wind_diagnosis(tlog):
+    model = Model.load()
+    return diagnose(model, read_tlog(tlog, model.vehicle))
 
 
 def test_tlog_reads_the_documented_channels(tlog):
@@ -35,9 +42,8 @@ def test_tlog_reads_the_documented_channels(tlog):
     assert log.t[-1] > 80.0
 
 
-def test_tlog_with_sim_wind_is_diagnosed_as_that_wind(tlog):
-    model = Model.load()
-    d = diagnose(model, read_tlog(tlog, model.vehicle))
+def test_tlog_with_sim_wind_is_diagnosed_as_that_wind(wind_diagnosis):
+    d = wind_diagnosis
     assert d.cause == "wind", [(c.name, c.score) for c in d.candidates]
     wn, we = d.parameters["wind_n_m_s"]["value"], d.parameters["wind_e_m_s"]["value"]
     speed = math.hypot(wn, we)
@@ -51,6 +57,24 @@ def test_tlog_with_sim_wind_is_diagnosed_as_that_wind(tlog):
     for p, v in truth.items():
         est = d.parameters[p]
         assert abs(est["value"] - v) <= 4.0 * est["sigma"], (p, est, v)
+
+
+def test_tlog_imu_bias_is_the_turn_on_bias_the_run_drew(tlog, wind_diagnosis):
+    # `run` draws the IMU's turn-on biases from its seed (1 mrad/s, 0.05 m/s^2, 1 sigma; seed 2:
+    # gyro -2.4, 1.8, 1.1 mrad/s); the truth CSV logs them under the imu_bias parameter names.
+    # The servo reports at 4 Hz resolve no input lag: none is named beside the wind and the bias
+    import csv
+
+    from ppg_sitl.sitl.logs import IMU_BIAS_COLUMNS
+
+    with open(next(tlog.parent.glob("*-truth.csv"))) as f:
+        first = next(csv.DictReader(f))
+    drawn = {c: float(first[c]) for c in IMU_BIAS_COLUMNS}
+    d = wind_diagnosis
+    assert "imu_bias" in d.causes and "actuator_lag" not in d.causes, (d.causes, d.notes)
+    for p, v in drawn.items():
+        est = d.parameters[p]
+        assert abs(est["value"] - v) <= 3.0 * est["sigma"], (p, est, v)
 
 
 def test_tlog_first_row_carries_only_the_imu(tlog):

@@ -60,6 +60,9 @@ class Candidate:
     flat: list = field(default_factory=list)
     note: str = ""
     iterations: int = 0
+    #: lag parameters fitted below the log's input floor, with their values and sigmas: not
+    #: counted for the significance (see _judge)
+    unresolved: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
         return {"name": self.name, "score": float(self.score),
@@ -450,6 +453,15 @@ def _judge(data: _Data, model, effs, problems, ref_ch: dict, k_ln: float, new_k:
         nom = e.nominal(model)
         sg = np.sqrt(p.sigma ** 2 + e.resolution(model) ** 2)
         z = np.abs(p.x - nom) / np.maximum(sg, 1e-300)
+        # the identifiability floor of the lags: a lag change shorter than the interval of the
+        # log's input samples is not resolved (the commands between the samples are not in the
+        # log; rebuilt between 4 Hz servo reports, nominal flights fitted brake lags of 0.06-0.09
+        # s that 50 Hz reports of the same flights put at 0): it is not significant
+        floor = data.log.input_floor_s()
+        lag = np.array([q in fx.LAG_PARAMS for q in e.params]) & (np.abs(p.x - nom) < floor)
+        unresolved = {q: (float(p.x[j]), float(sg[j])) for j, q in enumerate(e.params)
+                      if lag[j] and z[j] > SIG_MIN}
+        z = np.where(lag, 0.0, z)
         k = len(p.x) if new_k is None else new_k
         z = z[len(z) - k:]
         sig = float(np.max(z)) if len(z) else 0.0
@@ -459,8 +471,24 @@ def _judge(data: _Data, model, effs, problems, ref_ch: dict, k_ln: float, new_k:
         c.strong = c.score > SCORE_MIN and c.significance > SIG_MIN and c.signature_share >= SIGNATURE_SHARE
         if p.flat:
             c.note = f"{len(p.flat)} flat direction(s) in the parameters"
+        if unresolved and c.score > SCORE_MIN:
+            c.unresolved = unresolved
+            c.note = (c.note + "; " if c.note else "") + _floor_note(data.log, unresolved)
         cands.append(c)
     return cands, res_by
+
+
+def _floor_note(log: Log, unresolved: dict) -> str:
+    """What a lag below the log's input floor is, and the input rate that would resolve it."""
+    floor = log.input_floor_s()
+    src = log.input_source or "the inputs"
+    lags = ", ".join(f"{q} {v:.3g} +- {s:.2g} s" for q, (v, s) in unresolved.items())
+    shortest = max(min(abs(v) for v, _ in unresolved.values()), 1e-3)
+    hz = math.ceil(2.0 / shortest)
+    how = (f"{src} at {hz} Hz or more (SET_MESSAGE_INTERVAL; at the autopilot's control rate it holds "
+           "every command)" if log.input_source == "SERVO_OUTPUT_RAW" else f"inputs logged at {hz} Hz or more")
+    return (f"{lags}: shorter than the interval of the input samples ({src} every {floor:.3g} s, "
+            f"{1.0 / floor:.3g} Hz), not resolved by this log; {how} would resolve it")
 
 
 def _problem(e, model, x0=None, starts=()) -> Problem:
@@ -573,10 +601,10 @@ def _combine(data: _Data, model, effs, problems, best: Candidate, best_effect, b
 #: the least fidelity of the replayed inputs at a mode of the dynamics for the log to resolve it
 #: (:func:`input_fidelity`).  Measured (relative_roll k_roll 1500, c_roll 10, the mode at 2.84 Hz;
 #: ``ppg-sitl run`` of that overlay, the bundled autopilot flying 60 s, seed 2, one flight at every
-#: rate): SERVO_OUTPUT_RAW / HIGHRES_IMU at 4/10 Hz (the defaults; fidelity 0), 4/50 Hz (0): not
-#: found; 20/20 Hz (0.87): a wrong minimum; 16/16 (0.81), 50/10 (0.86), 20/10 (0.78): k_roll 2.4-2.7
-#: sigma low; 50/20 Hz (0.95): k_roll 1482 +- 29, c_roll 9.5 +- 1.6; 50/50 Hz (0.98): 1483 +- 16,
-#: 10.0 +- 0.9
+#: rate), SERVO_OUTPUT_RAW / HIGHRES_IMU at: 4 / 10 Hz (the defaults; fidelity 0) and 4 / 50 Hz (0):
+#: not found; 20 / 20 Hz (0.87): a wrong minimum; 16 / 16 (0.81), 50 / 10 (0.86), 20 / 10 (0.79):
+#: k_roll 2.6-2.8 sigma low; 50 / 20 Hz (0.95): k_roll 1482 +- 29, c_roll 9.5 +- 1.6; 50 / 50 Hz
+#: (0.98): 1483 +- 16, 10.0 +- 0.9 (seeds 1 and 4: 1494 +- 18, 1493 +- 19)
 MODE_FIDELITY = 0.95
 
 
@@ -678,10 +706,14 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
     best = cands[0] if cands and cands[0].strong else None
     if cands and not cands[0].strong and cands[0].score > SCORE_MIN:
         c = cands[0]
-        why = [w for w, bad in (("no parameter is significant", c.significance <= SIG_MIN),
+        why = [w for w, bad in (("no parameter is significant" + (" (its lags are below the log's input "
+                                 "floor)" if c.unresolved else ""), c.significance <= SIG_MIN),
                                 ("the gain is not in its signature channels",
                                  c.signature_share < SIGNATURE_SHARE)) if bad]
         notes.append(f"best candidate {c.name}: not named, {' and '.join(why)}")
+    for c in cands:  # a lag the data would show with denser input samples: say which would
+        if c.unresolved and c.score > SCORE_MIN and c.signature_share >= SIGNATURE_SHARE:
+            notes.append(f"{c.name}: {_floor_note(log, c.unresolved)}")
     if best is not None:
         # as good: the held-out cost difference is not significant (BIC scale, autocorrelation-corrected)
         twins = [c for c in cands if c is not best and c.score > SCORE_MIN

@@ -211,9 +211,22 @@ class Turbulence(_Base):
         return {"sigma_m_s": rng.uniform(0.7, 1.5), "length_m": rng.uniform(25.0, 50.0)}
 
 
+#: the lag parameters: none is resolved below the interval of the log's input samples
+#: (:meth:`ppg_sitl.ident.logs.Log.input_floor_s`; the diagnosis's identifiability floor)
+LAG_PARAMS = ("brake_tau_s", "motor_tau_s")
+
+
+def _own_lags(model) -> np.ndarray:
+    x = model.vehicle.extensions
+    return np.array([x.brake_tau_s, x.motor_tau_s], float)
+
+
 class ActuatorLag(_Base):
+    """The parameters are changes of the vehicle's own lags (its ``extensions``; none on a plain
+    vehicle): against an overlay the fit may shorten them, to any total lag >= 0."""
+
     name = "actuator_lag"
-    params = ("brake_tau_s", "motor_tau_s")
+    params = LAG_PARAMS
     signature = IMU_CH + ("roll", "pitch", "yaw")
     description = "first-order lag between the logged and the applied inputs"
 
@@ -224,14 +237,17 @@ class ActuatorLag(_Base):
         return np.array([0.002, 0.004])
 
     def bounds(self, model):
-        return np.array([0.0, 0.0]), np.array([2.0, 5.0])
+        return 0.0 - _own_lags(model), np.array([2.0, 5.0])  # (0 - 0: no -0.0 in the report)
 
     def grid(self, model):
-        return [(b, m) for b in (0.0, 0.1, 0.2, 0.35, 0.6) for m in (0.0, 0.4, 1.0)]
+        own_b, own_m = _own_lags(model)
+        bs = sorted({0.0, 0.1, 0.2, 0.35, 0.6, -own_b, -0.5 * own_b})
+        ms = sorted({0.0, 0.4, 1.0, -own_m, -0.5 * own_m})
+        return [(b, m) for b in bs for m in ms]
 
     def apply(self, v, x):
-        v.xp[XP_BRAKE_TAU] += max(float(x[0]), 0.0)
-        v.xp[XP_MOTOR_TAU] += max(float(x[1]), 0.0)
+        v.xp[XP_BRAKE_TAU] = max(v.xp[XP_BRAKE_TAU] + float(x[0]), 0.0)
+        v.xp[XP_MOTOR_TAU] = max(v.xp[XP_MOTOR_TAU] + float(x[1]), 0.0)
 
     def random(self, model, rng):
         return {"brake_tau_s": rng.uniform(0.15, 0.5), "motor_tau_s": rng.uniform(0.3, 1.0)}
@@ -472,7 +488,6 @@ class RelativeRoll(_Base):
         share = V[keep.index(d9.IPHPC)] + V[keep.index(d9.IPPC)] / np.maximum(np.abs(lam), 1e-9)
         share = np.where(np.abs(lam.imag) > 0.0, share, 0.0)
         return float(abs(lam[int(np.argmax(share))].imag) / (2.0 * math.pi))
-
 
 
 LIBRARY: dict[str, Effect] = {e.name: e for e in (

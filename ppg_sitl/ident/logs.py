@@ -68,6 +68,17 @@ class Log:
     #: replay's noise sigma is at least this (a filter's slow errors are not white, so the
     #: second-difference estimate alone understates them)
     noise: dict[str, float] = field(default_factory=dict)
+    #: median interval of the input samples the rows were rebuilt from (a tlog: SERVO_OUTPUT_RAW's
+    #: reports), s; 0: the log has its inputs on every row.  A lag shorter than this is not
+    #: resolved by the log (see :meth:`input_floor_s`)
+    input_interval_s: float = 0.0
+    #: what the inputs were rebuilt from (named in the diagnosis's notes), e.g. "SERVO_OUTPUT_RAW"
+    input_source: str = ""
+
+    def input_floor_s(self) -> float:
+        """The shortest input lag this log resolves: the interval of its input samples (the row
+        interval when every row has its own)."""
+        return max(float(self.input_interval_s), float(self.dt))
 
     def present(self) -> list[str]:
         """Channels with at least one sample."""
@@ -77,7 +88,7 @@ class Log:
         return Log(self.t[a:b].copy(), self.inputs[a:b].copy(), self.throttle,
                    {c: v[a:b].copy() for c, v in self.channels.items()}, [(0, b - a)],
                    self.source, list(self.notes), self.brake_rate, self.dt, self.alt0_m,
-                   dict(self.noise))
+                   dict(self.noise), self.input_interval_s, self.input_source)
 
 
 # --- validation -----------------------------------------------------------------------

@@ -38,8 +38,9 @@ def overlay_mapping(vehicle, effect: str, values: dict[str, float]) -> dict:
         return {"extensions": {"turbulence_sigma_m_s": max(v["sigma_m_s"], 0.0),
                                "turbulence_length_m": max(v["length_m"], 0.0)}}
     if effect == "actuator_lag":
-        return {"extensions": {"brake_tau_s": x.brake_tau_s + max(v["brake_tau_s"], 0.0),
-                               "motor_tau_s": x.motor_tau_s + max(v["motor_tau_s"], 0.0)}}
+        # (a fitted change may shorten the vehicle's own lag, down to none)
+        return {"extensions": {"brake_tau_s": max(x.brake_tau_s + v["brake_tau_s"], 0.0),
+                               "motor_tau_s": max(x.motor_tau_s + v["motor_tau_s"], 0.0)}}
     if effect == "thrust_line":
         return {"extensions": {"thrust_offset_m": x.thrust_offset_m + v["offset_m"],
                                "thrust_angle_deg": x.thrust_angle_deg + v["angle_deg"]}}

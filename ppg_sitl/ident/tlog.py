@@ -12,9 +12,16 @@ placed on the IMU row at or just after their own time and left empty elsewhere:
   stamps' step since that message)
 * SERVO_OUTPUT_RAW: the inputs (channel functions 1 left brake, 2 right brake, 3 throttle as
   ``ppg-sitl run`` sets them, ``(pwm - trim) / (max - trim)`` with trim 1000, max 2000),
-  interpolated linearly between messages, each row taking the commands at the midpoint to the next
-  row (the replay holds a row's inputs until the next); brake commands are scaled by the vehicle's ``brakes.max_deflection`` and
-  replayed through its servo slew rate.
+  interpolated linearly between messages (each report is the command output at its ``time_usec``),
+  each row taking the brake commands at the midpoint to the next row (the replay holds a row's
+  inputs until the next) and the throttle at the row's own time (the replay applies the motor's
+  spool lag at the end of the row's interval, half a row ahead of the mid-interval value: taking
+  the throttle at the midpoint made a nominal 10 Hz tlog fit a motor lag of 0.042 +- 0.004 s);
+  brake commands are scaled by the vehicle's ``brakes.max_deflection`` and replayed through its
+  servo slew rate.  The reports' median interval is :attr:`Log.input_interval_s` (0.25 s, 4 Hz,
+  by default in ``ppg-sitl run``): the commands between two
+  reports are not in the log, so the diagnosis resolves no input lag shorter than that
+  (SET_MESSAGE_INTERVAL for SERVO_OUTPUT_RAW at the control rate, 50 Hz, is what resolves one).
 
 Stated noise (:attr:`Log.noise`, a floor under the replay's white-noise estimate):
 ATTITUDE and GLOBAL_POSITION_INT are the autopilot's filter outputs, whose errors are slow
@@ -88,6 +95,8 @@ UNTIMED_MAX_S = 1.0
 #: SERVO_OUTPUT_RAW between its messages: interpolated linearly (the autopilot's commands change
 #: between the reports; holding each report until the next delays the inputs by half a period)
 SERVO_INTERPOLATE = True
+#: the throttle of a row is the command at the row's time (the brakes: at the midpoint to the next)
+THROTTLE_AT_ROW_TIME = True
 
 
 def _untimed(last_t: float, last_stamp, m) -> float:
@@ -234,14 +243,22 @@ def read_tlog(path: str | Path, vehicle=None) -> Log:
         # the interval's midpoint, not at its start (half a row behind: 0.05 s at 10 Hz doubled the
         # yaw-rate misfit of a nominal `ppg-sitl run` tlog, 0.0073 -> 0.015 rad/s RMS vs truth)
         mid = np.append(0.5 * (t[1:] + t[:-1]), t[-1] + 0.5 * (t[-1] - t[-2]) if n > 1 else t[-1])
-        u = [np.interp(mid, St[keep], S[keep, c]) for c in (1, 2, 3)]
+        # the throttle at the row's own time: the replay's spool lag state is the one at the end of
+        # the row's interval (ppg_sitl.model.loop), so a throttle at the midpoint ran the modelled
+        # thrust half a row ahead (a nominal run tlog: motor_tau_s 0.042 +- 0.004 s fitted)
+        when = (mid, mid, t) if THROTTLE_AT_ROW_TIME else (mid, mid, mid)
+        u = [np.interp(w, St[keep], S[keep, c]) for w, c in zip(when, (1, 2, 3))]
     else:
         u = [S[j, c] for c in (1, 2, 3)]
+    ds = np.diff(np.unique(S[:, 0]))
+    input_dt = float(np.median(ds)) if len(ds) else 0.0
     inputs = np.column_stack([u[2], u[0] * max_defl, u[1] * max_defl])
     log = validate(t - t[0], inputs, True, ch, src, lambda i: f"{kind} message {int(I[i, 7])}")
     log.alt0_m = float(alt0)
     log.brake_rate = float(vehicle.brakes.rate_per_s) if vehicle is not None else 1.0
     log.source = src
+    log.input_interval_s = input_dt
+    log.input_source = "SERVO_OUTPUT_RAW"
     log.noise = {c: v for c, v in stated_noise(gps_acc, est_acc, bool(att)).items() if c in ch}
     log.imu_source = kind  # (the IMU message the rows are: named by the diagnosis's notes)
     return log
