@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -153,7 +154,6 @@ def cmd_modes(args) -> int:
 
 # --- simulate ------------------------------------------------------------------
 def cmd_simulate(args) -> int:
-    import os
     import time
 
     from ppg_sitl.analysis import openloop
@@ -493,6 +493,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    entry = argv is None  # the process's own command line (console script, python -m)
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["simulate"]:
         # that verb's parser alone: the others' (run's imports the SITL process modules) cost
@@ -502,7 +503,17 @@ def main(argv=None) -> int:
     else:
         parser = build_parser()
     args = parser.parse_args(argv)
-    return ca.main_exit(args.func, args, args.verb)
+    rc = ca.main_exit(args.func, args, args.verb)
+    if entry and args.verb == "simulate":
+        # its files are closed: end without tearing the interpreter down (numba, numpy:
+        # 0.1-0.4 s of a benchmarked whole process)
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(rc)
+    return rc
 
 
 if __name__ == "__main__":
