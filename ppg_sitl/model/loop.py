@@ -26,7 +26,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import config, njit
+from numba.core import cgutils, types
+from numba.extending import intrinsic
 
 from ppg_sitl.model import packing as k
 from ppg_sitl.model.dynamics import IPSPC, ITHPC
@@ -111,6 +113,37 @@ def _airspeed(X, env):
     return math.sqrt(vr0 * vr0 + vr1 * vr1 + vr2 * vr2)
 
 
+def _unowned_codegen(context, builder, ty, value):
+    ary = context.make_array(ty)(context, builder, value=value)
+    ary.meminfo = cgutils.get_null_value(ary.meminfo.type)
+    return ary._getvalue()
+
+
+if config.DISABLE_JIT:
+    def unowned(a):
+        return a
+else:
+    @intrinsic
+    def unowned(typingctx, a):
+        """``a`` (an array or a tuple of arrays) without its owner: the same data and shape,
+        the NRT meminfo pointer NULL, so that the reference counting of every compiled call
+        it is passed to is a null test instead of an atomic add (a fifth of an RK4 step's
+        time: about 110 of them per step).  The caller keeps ``a`` itself alive meanwhile."""
+        if isinstance(a, types.Array):
+            def codegen(context, builder, sig, args):
+                return _unowned_codegen(context, builder, sig.args[0], args[0])
+            return a(a), codegen
+        if isinstance(a, types.BaseTuple) and all(isinstance(t, types.Array) for t in a):
+            def codegen_tuple(context, builder, sig, args):
+                tup = args[0]
+                for j, t in enumerate(sig.args[0]):
+                    v = _unowned_codegen(context, builder, t, builder.extract_value(tup, j))
+                    tup = builder.insert_value(tup, v, j)
+                return tup
+            return a(a), codegen_tuple
+        return None
+
+
 @njit(cache=True, nogil=True)
 def run_inputs(X, act, U, throttle, env0, gust, P, xp, base, h, sub, every, n_step, i0, i1, nine,
                full, out):
@@ -125,13 +158,25 @@ def run_inputs(X, act, U, throttle, env0, gust, P, xp, base, h, sub, every, n_st
     with ``full`` the applied inputs (3: thrust, left, right), the state, then the channels.
     Returns -1, or the sample after whose steps the state is not finite (X then kept).
     """
-    n = U.shape[0]
-    nx = X.shape[0]
     work = make_work(nine)
     extra = base.copy()
     env = env0.copy()
     u = np.empty(3)
     o = np.empty(N_CH)
+    # the arrays themselves are this call's arguments (alive until it returns), the loop works
+    # on views of them without an owner (see :func:`unowned`): the same arithmetic, same bits
+    return _run(unowned(X), unowned(act), unowned(U), throttle, unowned(env0), unowned(gust),
+                unowned(P), unowned(xp), unowned(base), h, sub, every, n_step, i0, i1, nine, full,
+                unowned(out), work, unowned(work), extra, unowned(extra), env, unowned(env), u,
+                unowned(u), o, unowned(o))
+
+
+@njit(cache=True, nogil=True)
+def _run(X, act, U, throttle, env0, gust, P, xp, base, h, sub, every, n_step, i0, i1, nine, full,
+         out, work_owner, work, extra_owner, extra, env_owner, env, u_owner, u, o_owner, o):
+    """:func:`run_inputs` on unowned views (the ``*_owner`` arguments keep their data alive)."""
+    n = U.shape[0]
+    nx = X.shape[0]
     dt = h * sub
     gs = xp[XP_GUST]
     rate = xp[XP_BRAKE_RATE]
