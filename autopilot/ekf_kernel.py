@@ -256,27 +256,42 @@ def inject(x, P, dx):
 
 
 @_jit
-def air_rows(x, P, dx, u_pitot, r_pitot, r_side, side_ref, gate):
-    """Pitot (payload-x component of the air velocity) and side-slip pseudo-measurement
-    (payload-y component ~ side_ref): both h = e_i^T R^T (v - w), w = [wn, we, 0]."""
+def air_rows(x, P, dx, u_pitot, r_along, r_side, side_ref, tan_alpha, gate):
+    """The horizontal air velocity from the air-direction model: in the payload frame the air
+    velocity is a_b = (u_pitot, side_ref, u_pitot tan(alpha)) (the pitot's x component, the
+    side-slip reference, the x-z angle EK_ALPHA); its horizontal NED part c = (R a_b)_h must equal
+    v_h - w.  Two rows, along and across the model's horizontal air velocity:
+    h(x) = e^T (v_h - w - c_h(theta)), d/dtheta = -(c x e).  Formed on the horizontal only, the
+    vertical wind (not a state) does not enter them: the payload-x row R^T (v - w) with w
+    horizontal read the vertical gusts through the payload's pitch (~0.3 m/s RMS in moderate
+    turbulence).  Both are wind-only updates (model-based: they must not steer v or attitude)."""
     R = dcm(x[IQ:IQ + 4])
-    a_n = x[IV:IV + 3].copy()
-    a_n[0] -= x[IW]
-    a_n[1] -= x[IW + 1]
-    Rt = R.T
-    a_b = _mtv(R, a_n)
-    J_th = _mt_skew(R, a_n)
+    ab0, ab1, ab2 = u_pitot, side_ref, u_pitot * tan_alpha
+    c = np.empty(3)
+    for i in range(3):
+        c[i] = R[i, 0] * ab0 + R[i, 1] * ab1 + R[i, 2] * ab2
+    ch = math.sqrt(c[0] * c[0] + c[1] * c[1])
+    if not ch > 1.0:
+        return 0
+    a0 = x[IV] - x[IW]
+    a1 = x[IV + 1] - x[IW + 1]
     used = 0
     for axis in range(2):
-        h = np.zeros(N_ERR)
-        h[EV:EV + 3] = Rt[axis]
-        h[ETH:ETH + 3] = J_th[axis]
-        h[EW] = -Rt[axis, 0]
-        h[EW + 1] = -Rt[axis, 1]
         if axis == 0:
-            used += scalar_update(P, dx, h, u_pitot - a_b[0], r_pitot, gate)
+            e0, e1 = c[0] / ch, c[1] / ch
         else:
-            used += wind_only_update(P, dx, h, side_ref - a_b[1], r_side, gate)
+            e0, e1 = -c[1] / ch, c[0] / ch
+        h = np.zeros(N_ERR)
+        h[EV] = e0
+        h[EV + 1] = e1
+        h[EW] = -e0
+        h[EW + 1] = -e1
+        # -(c x e), e = (e0, e1, 0)
+        h[ETH] = c[2] * e1
+        h[ETH + 1] = -c[2] * e0
+        h[ETH + 2] = -(c[0] * e1 - c[1] * e0)
+        y = e0 * (c[0] - a0) + e1 * (c[1] - a1)
+        used += wind_only_update(P, dx, h, y, r_along if axis == 0 else r_side, gate)
     return used
 
 
@@ -323,7 +338,8 @@ K_QACC, K_QGYR, K_QBG, K_QWIND, K_RMAG, K_MREF, K_RBARO, K_RPITOT, K_RSIDE, K_GA
     0, 1, 2, 3, 4, 5, 8, 9, 10, 11, 12)
 K_BETA_K, K_BETA_MAX, K_BETA_TAU, K_ARM = 13, 14, 15, 16
 K_UC_K0, K_UC_K1, K_UC_U0, K_TAN_ALPHA = 17, 18, 19, 20  #: the outputs' u_c fit and tan(EK_ALPHA)
-N_PRM = 21
+K_BETA_R = 21  #: side-slip reference per rad/s of yaw rate above the low-passed turn rate
+N_PRM = 22
 
 
 @_jit
@@ -360,7 +376,9 @@ def imu_step(x, P, dx, gyro, accel, gyro_prev, accel_prev, dt, mag_b, baro_d, u_
         side = -lim if side < -lim else lim if side > lim else side
         # the payload swings under the canopy: its y velocity relative to the canopy's is -p L
         side -= w[0] * prm[K_ARM]
-        air_rows(x, P, dx, u_pitot, prm[K_RPITOT], prm[K_RSIDE], side, prm[K_GATE])
+        # a side gust sideslips the canopy, which yaws into it: the yaw rate above the turn rate
+        side += prm[K_BETA_R] * (r_n - x[IRF])
+        air_rows(x, P, dx, u_pitot, prm[K_RPITOT], prm[K_RSIDE], side, prm[K_TAN_ALPHA], prm[K_GATE])
     inject(x, P, dx)
     s_out = 0.0
     for k in range(N_X):

@@ -11,18 +11,33 @@ updates (:mod:`autopilot.ekf_kernel`, compiled with numba):
   present state (the error is taken constant over the latency);
 - barometric altitude every step (the GPS altitude is not used: its error is larger);
 - the magnetometer's direction (declination and inclination are parameters) every step;
-- the pitot, which measures the air velocity's component along the payload's x axis:
-  h = e_x^T R^T (v - w);
-- a side-slip pseudo-measurement: the payload-y component of the air velocity is ~0
-  (noise EK_BETA_NSE covers the canopy's sideslip in turns, ~0.7 m/s, and the payload's
-  relative yaw).
+- the air-direction rows: the pitot measures the air velocity's component along the payload's
+  x axis; with the side-slip reference (below) and the x-z angle EK_ALPHA it gives the air
+  velocity in the payload frame, a_b = (u, side, u tan(EK_ALPHA)), whose horizontal NED part
+  must equal v_h - w: two wind-only rows, along and across that horizontal air velocity (noise
+  EK_TAS_NSE and EK_BETA_NSE).  They use the horizontal only, so the vertical air motion (not a
+  state) does not enter: the payload-x row R^T (v - w) of the vertical-free wind had read the
+  vertical gusts through the payload's pitch (~13 deg in level flight, sigma_w 1.5 m/s in
+  moderate turbulence: 0.3 m/s RMS along, the largest part of the along-track wind error);
+- the side-slip reference: the payload-y component of the air velocity is ~ EK_BETA_K V r
+  (r the yaw rate low-passed over EK_BETA_TAU: the steady turn's skid) minus the roll swing
+  p EK_ARM, plus EK_BETA_R (r_now - r): a side gust sideslips the canopy, which yaws into it
+  (2.0 m/s per rad/s, a least-squares fit over three closed-loop turbulent flights, 1.9-2.2
+  from each alone; the reference's error 0.39-0.45 -> 0.33-0.39 m/s RMS, the canopy's own
+  sideslip being the rest).  Noise EK_BETA_NSE.
 
 Air-velocity direction (the assumption): the air velocity lies in the payload's x-z plane
 (no side-slip, above); its angle below the x axis is not measured (the canopy flies at
 alpha ~ 15-19 deg and the payload hangs ~5 deg nose-down from it, so the air meets the
 payload ~10-12 deg below x).  The wind model is horizontal (vertical air motion is not a
-state), so only the x and y rows are fused; the x-z angle EK_ALPHA is used only to turn the
-pitot reading into the true airspeed when the estimated air direction is unusable.  The canopy's
+state); the x-z angle EK_ALPHA closes the air direction in the air rows (above; measured
+12-14 deg in powered level flight, 11 is the glide's) and turns the pitot reading into the true
+airspeed when the estimated air direction is unusable.  The horizontal wind is a random walk
+(EK_WIND_NSE 0.47 m/s/s^0.5: the Dryden u spectrum's sigma_u sqrt(2 V / L_u) for moderate
+turbulence at 150 m, 1.9 m/s over 287 m at 8.4 m/s; with its 1/omega^2 tail a first-order lag
+of 1 s behind the instantaneous wind is 0.42 m/s RMS off it, of 0.1 s 0.06, so the filter must
+follow at ~0.1-0.3 s, which the pitot at the control rate and the inertial velocity between GPS
+fixes allow).  The canopy's
 body-axis speed u_c (which the speed loop holds) is V (EK_UC_K0 + EK_UC_K1 (V - EK_UC_U0)),
 a linear fit of cos(alpha_c) over the model's straight trims (`ppg-sitl gains` re-fits it),
 where V is the pitot reading scaled by the estimated air direction in the payload frame,
@@ -158,6 +173,7 @@ class Estimator:
         prm[K.K_BETA_K] = p["EK_BETA_K"]
         prm[K.K_BETA_MAX] = p["EK_BETA_MAX"]
         prm[K.K_BETA_TAU] = p["EK_BETA_TAU"]
+        prm[K.K_BETA_R] = p["EK_BETA_R"]
         prm[K.K_ARM] = p["EK_ARM"]
         prm[K.K_UC_K0] = p["EK_UC_K0"]
         prm[K.K_UC_K1] = p["EK_UC_K1"]

@@ -21,8 +21,9 @@ ESTIMATOR_DEFS: list[ParamDef] = [
     ParamDef("EK_GPS_V_NSE", 0.15, 0.01, 10.0, "GPS velocity noise", "m/s"),
     ParamDef("EK_GPS_DELAY", 0.1, 0.0, 1.0, "GPS fix latency", "s"),
     ParamDef("EK_BARO_NSE", 0.5, 0.01, 50.0, "barometric altitude noise", "m"),
-    ParamDef("EK_TAS_NSE", 0.3, 0.01, 10.0, "airspeed noise used by the filter", "m/s"),
-    ParamDef("EK_WIND_NSE", 0.3, 0.0, 5.0, "wind random walk (covers turbulence)", "m/s/s^0.5"),
+    ParamDef("EK_TAS_NSE", 0.3, 0.01, 10.0, "noise of the along-air row (pitot, air direction)", "m/s"),
+    ParamDef("EK_WIND_NSE", 0.47, 0.0, 5.0, "wind random walk (moderate turbulence at 150 m: "
+             "sigma_u sqrt(2 V / L_u) = 0.47)", "m/s/s^0.5"),
     ParamDef("EK_BETA_NSE", 0.5, 0.05, 10.0,
              "side-slip pseudo-measurement: payload-y air velocity ~ EK_BETA_K V r within this", "m/s"),
     ParamDef("EK_BETA_K", -0.85, -5.0, 5.0,
@@ -30,6 +31,8 @@ ESTIMATOR_DEFS: list[ParamDef] = [
     ParamDef("EK_BETA_MAX", 1.3, 0.0, 10.0, "limit of the side-slip reference", "m/s"),
     ParamDef("EK_ARM", 6.85, 0.0, 50.0, "canopy CG to payload CG distance (swing correction)", "m"),
     ParamDef("EK_BETA_TAU", 1.5, 0.05, 20.0, "low-pass of the yaw rate in the side-slip reference", "s"),
+    ParamDef("EK_BETA_R", 2.0, -20.0, 20.0, "side-slip reference per rad/s of yaw rate above its "
+             "EK_BETA_TAU low-pass (the canopy yawing into a side gust)", "m/rad"),
     ParamDef("EK_GATE", 5.0, 1.0, 100.0, "innovation gate", "sigma"),
     ParamDef("EK_ALPHA", 11.0, -10.0, 40.0,
              "angle of the air velocity below the payload x axis (turns the pitot reading into "

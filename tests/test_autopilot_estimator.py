@@ -80,8 +80,8 @@ def test_repeated_fix_is_used_once_and_level_attitude_from_the_accelerometer():
 
 
 def test_reset_and_params():
-    est = Estimator({"EK_WIND_NSE": 0.5, "NOT_OURS": 1.0})
-    assert est.params["EK_WIND_NSE"] == 0.5 and "NOT_OURS" not in est.params
+    est = Estimator({"EK_WIND_NSE": 0.8, "NOT_OURS": 1.0})
+    assert est.params["EK_WIND_NSE"] == 0.8 and "NOT_OURS" not in est.params
     est.update(0.0, _imu(0.0), _gps(0.0))
     assert est.initialised
     est.reset()
