@@ -4,8 +4,10 @@
 
 Prints, for the same simulated time:
   * fly end to end: wall time from the call to the report (vehicle start, upload, arm,
-    AUTO, flight, shutdown), and from the vehicle's first packet (what the speed target
-    is about: >= 100x real time);
+    AUTO, flight, shutdown: what the speed target is about, >= 100x real time "upload
+    included"), the part up to the upload's end, and from the vehicle's first packet; the CPU
+    time of the vehicle process and of the client (on a loaded machine the wall clock is
+    mostly waiting for a core: the CPU seconds are what the flight costs);
   * peers measured in this run: ``run --speedup max --no-autopilot`` and ``run --speedup
     max`` with the autopilot (no client), each for the flight's simulated time (their own
     "stopped at t=... in ... s wall" figures: loop only, start-up excluded);
@@ -22,6 +24,7 @@ import argparse
 import math
 import os
 import re
+import resource
 import statistics
 import subprocess
 import sys
@@ -113,24 +116,31 @@ def main(argv=None) -> int:
 
     print(f"bench_fly: {args.mission}; {os.cpu_count()} CPUs, load {loadavg()}")
     best = None
+    best_call = 0.0
     for k in range(args.repeat):
-        t0 = time.monotonic()
         first: list[float] = []
 
         def progress(line, first=first):
             if not first and line.startswith("uploaded"):
                 first.append(time.monotonic())
 
+        ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        c0 = time.process_time()
+        t0 = time.monotonic()
         rep = fly(args.mission, progress=progress, plots=False)
         total = time.monotonic() - t0
+        client_cpu = time.process_time() - c0
+        ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        vehicle_cpu = (ru1.ru_utime + ru1.ru_stime) - (ru0.ru_utime + ru0.ru_stime)
         flight = rep.flight_wall_s
+        ready = f"{first[0] - t0:.2f} s to the upload's end, " if first else ""
         print(f"  fly #{k + 1}: {'completed' if rep.completed else 'NOT completed: ' + rep.end_reason}, "
               f"{rep.waypoints_reached}/{rep.waypoints_total} waypoints, {rep.sim_time_s:.1f} s simulated; "
-              f"wall {total:.2f} s from the call, {flight:.2f} s from the vehicle's first packet; "
-              f"x{rep.speedup_achieved:.1f} from the first packet to the end, "
-              f"x{rep.sim_time_s / total:.1f} from the call")
-        if best is None or rep.speedup_achieved > best.speedup_achieved:
-            best = rep
+              f"wall {total:.2f} s from the call (x{rep.sim_time_s / total:.1f}; {ready}"
+              f"{flight:.2f} s from the vehicle's first packet, x{rep.speedup_achieved:.1f}); "
+              f"CPU vehicle {vehicle_cpu:.2f} s, client {client_cpu:.2f} s")
+        if best is None or rep.sim_time_s / total > best_call:
+            best, best_call = rep, rep.sim_time_s / total
     sim_s = best.sim_time_s
     peers = {}
     for label, with_ap in (("run --speedup max --no-autopilot", False),
@@ -143,8 +153,9 @@ def main(argv=None) -> int:
         peers[with_ap] = sim_s / w
         print(f"  peer {label}, {sim_s:.0f} s simulated: {w:.2f} s wall loop (x{sim_s / w:.1f}); "
               f"fly / this peer: {best.speedup_achieved / (sim_s / w):.2f}")
-    print(f"  target: fly >= 100x real time end to end -> {'met' if best.speedup_achieved >= 100 else 'NOT met'}"
-          f" (x{best.speedup_achieved:.1f})")
+    print(f"  target: fly >= 100x real time end to end (from the call, upload included) -> "
+          f"{'met' if best_call >= 100 else 'NOT met'} (x{best_call:.1f}; "
+          f"x{best.speedup_achieved:.1f} from the first packet)")
     try:
         u = autopilot_update_us(Path(args.mission), min(sim_s, 300.0))
     except Exception as exc:  # noqa: BLE001
