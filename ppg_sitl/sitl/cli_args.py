@@ -14,7 +14,6 @@ import math
 import sys
 
 from ppg_sitl.model.isa import H_BOTTOM_M, H_TOP_M
-from ppg_sitl.sitl.mavlink.endpoint import parse_hostport
 
 #: the modelled atmosphere (ppg_sitl.model.isa): -500 m .. 20 km MSL
 ALT_MIN_M = H_BOTTOM_M
@@ -112,6 +111,10 @@ def speedup(text: str) -> float:
 
 def hostport(text: str):
     """``HOST:PORT``, ``:PORT`` or ``PORT`` (port 1..65535)."""
+    # imported here: the endpoint module loads the MAVLink dialect, which verbs such as
+    # `simulate` (a benchmarked whole process) do not need
+    from ppg_sitl.sitl.mavlink.endpoint import parse_hostport
+
     try:
         return parse_hostport(text)
     except ValueError as exc:
