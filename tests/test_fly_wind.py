@@ -28,11 +28,16 @@ Bounds and why:
   = 12 deg of asin(W_cross / V_a) for the true wind over that stretch (28 deg for the steady
   4 m/s alone; measured 27-29 deg in the steady wind, 10-21 deg in turbulence, where the
   guidance's 30 s low-pass of the estimate lags the gusts: 1.5 m/s of lag is 10 deg);
-* the wind estimate (WIND_COV) against the truth at the vehicle, from 60 s after the start to the
-  end of the loiter, RMS: the issue's 0.5 m/s (``WIND_RMS_M_S``) is met in the steady wind
-  (0.29 m/s) but not yet in moderate turbulence at 150 m above ground in this closed-loop
-  flight (0.53-0.65 m/s in five runs of seed 1, 0.78 for seed 2; the in-process estimator test, open-loop at 300 m,
-  gets 0.35): asserted below ``WIND_GUARD_M_S`` = 1.0, the target reported as xfail;
+* the wind estimate (WIND_COV) against the truth at the vehicle (the instantaneous wind, at the
+  physics rate), from 60 s after the start to the end of the loiter, RMS at most the issue's
+  0.5 m/s (``WIND_RMS_M_S``): measured 0.203 m/s in the steady wind, 0.337 in moderate
+  turbulence (seeds 2-4: 0.422, 0.389, 0.372; before the estimator's air rows were taken on the
+  horizontal and the side-slip reference given the canopy's yaw into a gust, 0.53 and 0.78,
+  xfail).  Why the instantaneous wind is a fair truth: the Dryden u spectrum's 1/omega^2 tail
+  (sigma_u 1.9 m/s, L_u 287 m at 150 m) puts 0.42 m/s RMS between the wind and itself lagged
+  1 s, but the pitot at the control rate and the inertial velocity follow it within ~0.1 s
+  (0.09 m/s along the air velocity with the true sideslip); the rest is the side-slip
+  reference's error, the canopy's own sideslip in gusts (~0.3 m/s RMS across);
 * the loiter (two turns of 60 m over home): the mean radius within 35 % and no point beyond four
   times the radius, asserted (the circle is flown over home, not left: the flights differ run
   to run, AUTO reaching the vehicle at a different simulated time); the mean and every point
@@ -72,7 +77,7 @@ WIND_M_S, WIND_FROM_DEG = 4.0, 270.0
 LOITER_R = 60.0
 SETTLE_S = 20.0
 XT_MAX_M, XT_RMS_M = 75.0, 40.0
-WIND_RMS_M_S, WIND_GUARD_M_S = 0.5, 1.0
+WIND_RMS_M_S = 0.5
 LOITER_MEAN, LOITER_HELD = 0.35, 0.10
 TOUCHDOWN_M = 90.0
 CRAB_TOL_DEG = 12.0
@@ -210,9 +215,7 @@ def test_wind_estimate_over_mavlink_against_the_truth(windy):
     assert len(errs) > 100
     rms = math.sqrt(float(np.mean(np.square(errs))))
     what = f"WIND_COV error {rms:.2f} m/s RMS from 60 s to {t_end:.0f} s (max {max(errs):.2f})"
-    assert rms <= WIND_GUARD_M_S, what
-    if rms > WIND_RMS_M_S:
-        pytest.xfail(f"issue-8 target {WIND_RMS_M_S} m/s not met over MAVLink in turbulence yet: {what}")
+    assert rms <= WIND_RMS_M_S, what
 
 
 def test_the_loiter_is_held_in_the_wind(windy):
