@@ -142,7 +142,9 @@ def _am_block(P, r0, c0, dens):
 # --- joint kinematics of the two-joint model (eqs. 1-4, 14-17) ---------------------
 
 
-@njit(cache=True)
+# joint_kinematics, body_rows and _solve_aug are inlined into their callers (derivatives_into,
+# dynamics9): no call boundary in the RK4 stages, ~6 % of a step; the same arithmetic
+@njit(cache=True, inline="always")
 def joint_kinematics(w_c, q_pc, r_pc, th, ps, l_c, l_p):
     """The payload relative to the canopy for the joint coordinates (theta_pc, psi_pc).
 
@@ -186,7 +188,7 @@ def joint_kinematics(w_c, q_pc, r_pc, th, ps, l_c, l_p):
 # --- the four body balances, eqs. (5)-(27) -------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def body_rows(X, u, env, P, extra, jk, B):
     """The separate body balances as an augmented matrix, without allocation.
 
@@ -378,7 +380,7 @@ def derivatives_into(X, u, env, P, extra, Xd, B, A):
     return Xd
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _solve_aug(A):
     """Solve the n x (n+1) augmented system [M | b] in place (partial pivoting); x ends in A[:, n]."""
     n = A.shape[0]
