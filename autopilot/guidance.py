@@ -128,6 +128,7 @@ class Guidance:
         self._loiter_key = None
         self._loiter_on = False  #: on the circle (else flying the tangent line onto it)
         self._capture_line = None  #: (start, tangent point) of the line flown onto the circle
+        self._capture_fixed = True  #: capture along a fixed line (False after being blown off)
 
     _t_prev = None
 
@@ -225,20 +226,23 @@ class Guidance:
         key = (c[0], c[1], r, direction)
         if key != self._loiter_key:
             self._loiter_key, self._loiter_i, self._loiter_on = key, 0.0, False
-            self._capture_line = None
+            self._capture_line, self._capture_fixed = None, True
         # on the circle once the tangent point is LOITER_CAPTURE_S ahead (or inside the circle);
         # off it again only when blown or steered well away (more than L1 outside)
         lead = math.sqrt(max(d * d - r * r, 0.0))  # distance to the own tangent point, straight on
         reach = max(vg, 1.0) * LOITER_CAPTURE_S
         if not self._loiter_on:
             line = self._capture_line
-            if line is None:
+            if line is None and self._capture_fixed:
                 line = self._capture_line = self._tangent_line(pos, c, r, direction)
             if lead <= reach or (line is not None and self._line_left(pos, line) <= reach):
                 self._loiter_on, self._capture_line = True, None
         elif err > l1:
+            # blown off: back along the tangent from wherever it is (a line fixed where it left the
+            # circle runs on downwind while the vehicle turns round onto it)
             self._loiter_on, self._loiter_i = False, 0.0
-            line = self._capture_line = self._tangent_line(pos, c, r, direction)
+            line = self._capture_line = None
+            self._capture_fixed = False
         if not self._loiter_on:
             if line is not None:
                 # the capture line, fixed when the capture began: from there to its tangent point,
