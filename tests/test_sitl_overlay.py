@@ -178,6 +178,97 @@ def test_relative_roll_shows_the_roll_mode_in_the_roll_rate(runs, tmp_path):
     assert tr["t"][-1] > DURATION_S - 0.1  # flew the whole run (no domain failure)
 
 
+def run_sitl_with_gcs_rates(tmp: Path, vehicle: str, tag: str, rates_hz: dict, *extra: str,
+                            duration: float = DURATION_S,
+                            autopilot: str = "tests.sitl_step_inputs:create_autopilot", seed: int = SEED):
+    """As :func:`run_sitl`, with a ground station that sets message rates (SET_MESSAGE_INTERVAL, as
+    MAVProxy or QGC would) on the held clock (``--start-paused``) before it releases it: the same
+    flight as run_sitl's, telemetry at other rates.  rates_hz: {MESSAGE_NAME: Hz}."""
+    import os
+    import time
+
+    from pymavlink import mavutil
+
+    from ppg_sitl.sitl.mavlink.dialect import mavlink as M
+    from ppg_sitl.testing.sitl_vehicle import free_udp_port
+
+    d = tmp / f"run-{tag}"
+    d.mkdir()
+    port = free_udp_port()
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
+    cmd = [sys.executable, "-m", "ppg_sitl.cli", "run", "--vehicle", vehicle, "--speedup", "max",
+           "--duration", str(duration), "--seed", str(seed), "--gcs-port", str(port), "--api-port", "0",
+           "--log-dir", str(d), "--start-paused", "--autopilot", autopilot, *extra]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT,
+                            env=dict(os.environ, MAVLINK20="1"))
+    try:
+        assert conn.recv_match(type="HEARTBEAT", blocking=True, timeout=300) is not None
+        for name, hz in rates_hz.items():
+            mid = getattr(M, f"MAVLINK_MSG_ID_{name}")
+            for _ in range(30):
+                conn.mav.command_long_send(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, 1e6 / hz, 0, 0, 0, 0, 0)
+                ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.0)
+                if ack is not None and ack.command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+                    assert ack.result == M.MAV_RESULT_ACCEPTED
+                    break
+            else:
+                raise AssertionError(f"SET_MESSAGE_INTERVAL {name}: no ACK")
+        deadline = time.monotonic() + 60.0
+        while proc.poll() is None and time.monotonic() < deadline:  # release the clock
+            conn.mav.param_set_send(1, 1, b"SIM_PAUSE", 0.0, M.MAV_PARAM_TYPE_REAL32)
+            p = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=1.0)
+            if p is not None and p.param_id == "SIM_PAUSE" and p.param_value == 0.0:
+                break
+        while proc.poll() is None and time.monotonic() < deadline + 600.0:
+            conn.recv_match(blocking=True, timeout=0.5)  # (drained: the vehicle never blocks on us)
+        out = proc.communicate(timeout=60)[0]
+        assert proc.returncode == 0, out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        conn.close()
+    return next(d.glob("*.tlog")), next(d.glob("*-truth.csv"), None)
+
+
+def test_relative_roll_from_a_tlog_needs_the_servo_reports_at_the_control_rate(runs, tmp_path):
+    """The roll overlay's flight (a brake step exciting the 2.8 Hz roll mode).  At the default
+    telemetry rates the inputs, rebuilt from SERVO_OUTPUT_RAW at 4 Hz (below twice the mode),
+    cannot carry what drives the mode: relative roll is not found, and the diagnosis says which
+    stream at which rate would resolve it.  The same flight (same seed, identical truth) with a
+    ground station asking SERVO_OUTPUT_RAW at 50 Hz, HIGHRES_IMU left at its 10 Hz: the replay
+    takes five inputs a row, and relative_roll comes out with the overlay's k_roll and c_roll
+    (measured 1471 +- 46, 10.2 +- 2.6 against 1500, 10)."""
+    from ppg_sitl.ident.diagnose import diagnose
+
+    model = Model.load()
+    d0 = diagnose(model, runs["roll"][0], effects=["relative_roll"])
+    assert d0.cause == "none"
+    note = next(n for n in d0.notes if n.startswith("relative_roll: not resolved by this log"))
+    assert "SERVO_OUTPUT_RAW at 4 Hz and HIGHRES_IMU at 10 Hz" in note
+    import re
+
+    need = re.search(r"needed: SERVO_OUTPUT_RAW at (\d+) Hz or more", note)
+    assert need and 40 <= int(need.group(1)) <= 50  # (the autopilot's control rate gives it)
+    tlog, truth = run_sitl_with_gcs_rates(tmp_path, _overlay(tmp_path, "roll"), "roll50",
+                                          {"SERVO_OUTPUT_RAW": 50.0}, "--truth-log")
+    tr, tr0 = read_truth(truth), runs["roll"][1]
+    assert all(np.array_equal(tr[c], tr0[c]) for c in ("t", "omega_p_0", "delta_right"))  # same flight
+    log = read_tlog(tlog, load_vehicle("default"))
+    # HIGHRES_IMU's samples: the 200 Hz IMU's ticks, at 10 Hz without jitter; five inputs a row
+    assert np.allclose(np.diff(log.t), 0.1, rtol=0, atol=1e-9)
+    assert log.input_interval_s == pytest.approx(0.02) and log.input_sub == 5
+    assert log.inputs_fine.shape == (5 * len(log.t), 3)
+    d1 = diagnose(model, log, effects=["relative_roll"])
+    print("default rates:", [(c.name, round(c.score, 1), c.x.round(1).tolist()) for c in d0.candidates],
+          "\nSERVO_OUTPUT_RAW at 50 Hz:", d1.cause, d1.parameters)
+    assert d1.cause == "relative_roll", d1.notes
+    for p, want in (("k_roll", K_ROLL), ("c_roll", C_ROLL)):
+        est = d1.parameters[p]
+        assert abs(est["value"] - want) <= 2.0 * est["sigma"], (p, est, want)
+    assert not any(n.startswith("relative_roll:") for n in d1.notes)
+
+
 def test_thrust_line_and_motor_lag_change_the_powered_flight(tmp_path):
     """A throttle from the start: the thrust line's up-tilt and offset pitch the payload, the
     motor lag slows the spool-up (truth thrust)."""

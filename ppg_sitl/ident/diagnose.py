@@ -608,16 +608,31 @@ def _combine(data: _Data, model, effs, problems, best: Candidate, best_effect, b
 MODE_FIDELITY = 0.95
 
 
-def input_fidelity(f_hz: float, row_hz: float, input_hz: float) -> float:
+def input_fidelity(f_hz: float, hold_hz: float, input_hz: float) -> float:
     """Amplitude, relative to the flown one, of an input sinusoid at f_hz as the replay applies it:
     rebuilt by linear interpolation between input samples at input_hz (at worst midway between
-    two: cos(pi f / input_hz)) and held over each row at row_hz (the held staircase's fundamental:
-    sinc(f / row_hz)); 0 at or beyond either Nyquist frequency (the samples cannot carry it)."""
+    two: cos(pi f / input_hz)) and held constant hold_hz times a second (the rows, or with
+    :attr:`~ppg_sitl.ident.logs.Log.inputs_fine` their parts; the held staircase's fundamental:
+    sinc(f / hold_hz)); 0 at or beyond either Nyquist frequency (the samples cannot carry it)."""
     if f_hz <= 0.0:
         return 1.0
-    if 2.0 * f_hz >= min(row_hz, input_hz):
+    if 2.0 * f_hz >= min(hold_hz, input_hz):
         return 0.0
-    return float(np.sinc(f_hz / row_hz) * math.cos(math.pi * f_hz / input_hz))
+    return float(np.sinc(f_hz / hold_hz) * math.cos(math.pi * f_hz / input_hz))
+
+
+def _hold_hz(row_hz: float, input_hz: float) -> float:
+    """How often a tlog's replay changes its input (ppg_sitl.ident.tlog: several inputs a row when
+    the input samples are at least 1.5 times denser than the rows)."""
+    from ppg_sitl.ident.tlog import SUBSAMPLE_MAX
+
+    if not math.isfinite(input_hz) or input_hz < 1.5 * row_hz:
+        return row_hz
+    return row_hz * min(round(input_hz / row_hz), SUBSAMPLE_MAX)
+
+
+#: the IMU rows must sample a mode at least this many times a period for the replay to compare it
+IMU_SAMPLES_PER_MODE = 2.5
 
 
 def _roll_mode_note(data: _Data, model, cands, show) -> str:
@@ -641,28 +656,40 @@ def _roll_mode_note(data: _Data, model, cands, show) -> str:
         f = [e.mode_hz(model, k, cr, X, u, rp.rho_env) for k in ks]
     except Exception:  # pragma: no cover - a singular linearisation: say nothing
         return ""
+    fm = max(f)
     row_hz = 1.0 / log.dt if log.dt > 0 else math.inf
     sampled = getattr(log, "input_interval_s", 0.0) > 0  # (else the log has its inputs on every row)
     in_hz = 1.0 / log.input_interval_s if sampled else math.inf
-    fid = input_fidelity(max(f), row_hz, in_hz)
-    if fid >= MODE_FIDELITY:
+    hold = row_hz * max(1, int(getattr(log, "input_sub", 1) or 1))
+    fid = input_fidelity(fm, hold, in_hz)
+    imu_ok = row_hz >= IMU_SAMPLES_PER_MODE * fm
+    if fid >= MODE_FIDELITY and imu_ok:
         return ""
-    need = next(r for r in range(1, 1001)
-                if input_fidelity(max(f), r, r if sampled else math.inf) >= MODE_FIDELITY)
     src = getattr(log, "input_source", "") or "the input samples"
     imu = getattr(log, "imu_source", "") or "the log's rows"
+    want = []
+    rows = row_hz if imu_ok else float(math.ceil(IMU_SAMPLES_PER_MODE * fm))
+    if not imu_ok:
+        want.append(f"{imu} at {rows:.0f} Hz or more")
+    if sampled:  # the input samples, the IMU rows as they are (or as just asked)
+        need = next((r for r in range(1, 1001)
+                     if input_fidelity(fm, _hold_hz(rows, r), r) >= MODE_FIDELITY), None)
+        if need is not None and fid < MODE_FIDELITY:
+            want.insert(0, f"{src} at {need} Hz or more")
+    elif fid < MODE_FIDELITY:
+        need = next((r for r in range(1, 1001) if input_fidelity(fm, r, math.inf) >= MODE_FIDELITY), 0)
+        want = [f"{imu} (with the inputs) at {need} Hz or more"]
     mode = (f"{f[0]:.2g} Hz at the fitted k_roll {ks[0]:.4g} N m/rad" if named else
-            f"{min(f):.2g}-{max(f):.2g} Hz for k_roll {ks[0]:.4g}-{ks[-1]:.4g} N m/rad")
+            f"{min(f):.2g}-{fm:.2g} Hz for k_roll {ks[0]:.4g}-{ks[-1]:.4g} N m/rad")
     have = (f"{src} at {in_hz:.3g} Hz and " if sampled else "") + f"{imu} at {row_hz:.3g} Hz"
-    streams = f"{src} and {imu}" if sampled else imu
     how = (" (SET_MESSAGE_INTERVAL; SERVO_OUTPUT_RAW at the control rate holds every command)"
            if src == "SERVO_OUTPUT_RAW" else "")
     head = ("named, but its values may be biased" if named else
             "not resolved by this log, so its absence is not shown")
     return (f"relative_roll: {head}: the roll joint's mode ({mode}) reaches the replay at "
             f"{fid:.2f} of its amplitude from {have} (closed-loop brake commands excite it; the "
-            f"replay interpolates between input samples and holds each row's input over the row), "
-            f"{MODE_FIDELITY:g} needed: {streams} at {need} Hz or more{how} would resolve it")
+            f"replay interpolates between input samples and holds each input until the next), "
+            f"{MODE_FIDELITY:g} needed: {' and '.join(want)}{how} would resolve it")
 
 
 def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float = 30.0,

@@ -37,34 +37,36 @@ from ppg_sitl.model.loop import (  # noqa: F401  (re-exported: the replay's layo
 
 
 @njit(cache=True)
-def _run_one(X, act, U, throttle, env0, gust, P, xp, h, sub, out, nine):
-    """One candidate along U; a candidate that leaves the domain gets NaN from the next sample."""
+def _run_one(X, act, U, throttle, env0, gust, P, xp, h, sub, out, nine, every):
+    """One candidate along U; a candidate that leaves the domain gets NaN from the next row."""
     n = U.shape[0]
-    code = run_inputs(X, act, U, throttle, env0, gust, P, xp, np.zeros(12), h, sub, 1, n, 0, n,
+    code = run_inputs(X, act, U, throttle, env0, gust, P, xp, np.zeros(12), h, sub, every, n, 0, n,
                       nine, False, out)
     if code < 0:
         return True
-    for i2 in range(code + 1, n):
+    for i2 in range(code // every + 1, out.shape[0]):
         for j in range(out.shape[1]):
             out[i2, j] = np.nan
     return False
 
 
 @njit(cache=True, parallel=True)
-def replay_batch(X0, ACT, U, throttle, ENV, GUST, PP, XP, h, sub, nine=False):
+def replay_batch(X0, ACT, U, throttle, ENV, GUST, PP, XP, h, sub, nine=False, every=1):
     """Replay N candidates along the sampled inputs U (n, 3), each held one sample for ``sub``
-    RK4 steps of length h.  X0 (N, 16; with ``nine`` N, 18) and ACT (N, 3) are advanced in
+    RK4 steps of length h, with an output row every ``every`` samples (inputs finer than the
+    rows: n = rows x every).  X0 (N, 16; with ``nine`` N, 18) and ACT (N, 3) are advanced in
     place to the end state.
 
     ENV (N, 7) is each candidate's constant environment, GUST (n, 3) a gust history scaled by
     XP[:, XP_GUST], PP (N, n_params) the packed parameters, XP (N, N_XP) the extensions.
-    Returns (out (N, n, N_CH), ok (N,)); a candidate that leaves the domain has NaN outputs.
+    Returns (out (N, n // every, N_CH), ok (N,)); a candidate that leaves the domain has NaN
+    outputs.
     """
     N = X0.shape[0]
     n = U.shape[0]
-    out = np.empty((N, n, N_CH))
+    out = np.empty((N, n // every, N_CH))
     ok = np.zeros(N, dtype=np.bool_)
     for c in prange(N):
         ok[c] = _run_one(X0[c], ACT[c], U, throttle, ENV[c], GUST, PP[c], XP[c], h, sub, out[c],
-                         nine)
+                         nine, every)
     return out, ok

@@ -14,6 +14,6 @@ from __future__ import annotations
 from ppg_sitl.ident.kernel import replay_batch
 
 
-def replay_batch9(X0, ACT, U, throttle, ENV, GUST, PP, XP, h, sub):
+def replay_batch9(X0, ACT, U, throttle, ENV, GUST, PP, XP, h, sub, every=1):
     """As :func:`ppg_sitl.ident.kernel.replay_batch` with X0 (N, 18) and PP (N, N_PARAMS9)."""
-    return replay_batch(X0, ACT, U, throttle, ENV, GUST, PP, XP, h, sub, True)
+    return replay_batch(X0, ACT, U, throttle, ENV, GUST, PP, XP, h, sub, True, every)

@@ -74,6 +74,13 @@ class Log:
     input_interval_s: float = 0.0
     #: what the inputs were rebuilt from (named in the diagnosis's notes), e.g. "SERVO_OUTPUT_RAW"
     input_source: str = ""
+    #: (n x input_sub, 3) inputs finer than the rows, or None: input_sub samples per row, each
+    #: held over its 1/input_sub of the row (a tlog whose servo reports are denser than its IMU
+    #: rows); :attr:`inputs` stays the one-per-row form
+    inputs_fine: np.ndarray | None = None
+    input_sub: int = 1
+    #: the IMU message the rows are (a tlog: HIGHRES_IMU, SCALED_IMU or RAW_IMU), for the notes
+    imu_source: str = ""
 
     def input_floor_s(self) -> float:
         """The shortest input lag this log resolves: the interval of its input samples (the row
@@ -88,7 +95,10 @@ class Log:
         return Log(self.t[a:b].copy(), self.inputs[a:b].copy(), self.throttle,
                    {c: v[a:b].copy() for c, v in self.channels.items()}, [(0, b - a)],
                    self.source, list(self.notes), self.brake_rate, self.dt, self.alt0_m,
-                   dict(self.noise), self.input_interval_s, self.input_source)
+                   dict(self.noise), self.input_interval_s, self.input_source,
+                   None if self.inputs_fine is None else
+                   self.inputs_fine[a * self.input_sub:b * self.input_sub].copy(), self.input_sub,
+                   self.imu_source)
 
 
 # --- validation -----------------------------------------------------------------------

@@ -82,10 +82,21 @@ class Replay:
         self.t = log.t
         self.n = len(log.t)
         self.dt = float(log.dt) if log.dt > 0 else float(np.median(np.diff(log.t)))
-        # RK4 steps of at most MAX_STEP_S (stable and accurate on the model's -121 1/s mode)
-        self.sub = max(1, int(sub), int(math.ceil(self.dt / MAX_STEP_S - 1e-6)))
-        self.h = self.dt / self.sub
         self.U = np.ascontiguousarray(log.inputs, dtype=float)
+        # inputs finer than the rows (a tlog's servo reports denser than its IMU): `every` input
+        # samples per row, each held over its part of the row (one input per row held over the
+        # whole row passes a 2.8 Hz mode at 0.87 of its amplitude at 10 Hz rows)
+        fine = getattr(log, "inputs_fine", None)
+        k = int(getattr(log, "input_sub", 1) or 1)
+        if fine is None or k < 2 or len(fine) != k * self.n:
+            fine, k = self.U, 1
+        self.every = k
+        self.U_in = np.ascontiguousarray(fine, dtype=float)
+        # RK4 steps of at most MAX_STEP_S (stable and accurate on the model's -121 1/s mode), a
+        # whole number of them per input sample
+        self.sub = max(1, int(sub), int(math.ceil(self.dt / MAX_STEP_S - 1e-6)))
+        self.sub = k * int(math.ceil(self.sub / k))
+        self.h = self.dt / self.sub
         self.channels = [c for c in CHANNELS if c in log.channels and np.isfinite(log.channels[c]).any()]
         self.Y = np.column_stack([log.channels[c] for c in self.channels])
         self.mask = np.isfinite(self.Y)
@@ -261,6 +272,10 @@ class Replay:
         XP = np.ascontiguousarray([v.xp for v in variants])
         gust = getattr(self, "gust", None)
         G = gust if gust is not None else np.zeros((self.n, 3))
+        k = self.every
+        if k > 1:  # (the gust history on the input samples: linear between the rows)
+            tf = np.arange(self.n * k) / k
+            G = np.column_stack([np.interp(tf, np.arange(self.n), G[:, j]) for j in range(3)])
         out = np.full((N, self.n, 16), np.nan)
         ok = np.ones(N, bool)
         stop = self.n if stop is None else int(stop)
@@ -275,15 +290,18 @@ class Replay:
                     continue
                 Xs = np.ascontiguousarray(X[idx] if k9 else X[idx, :16])
                 As = np.ascontiguousarray(ACT[idx])
-                run = kernel9.replay_batch9 if k9 else self._k.replay_batch
-                o, k = run(Xs, As, self.U[a:b], bool(self.log.throttle),
-                           np.ascontiguousarray(ENV[idx]), np.ascontiguousarray(G[a:b]),
-                           PP9 if k9 else np.ascontiguousarray(PP[idx]),
-                           np.ascontiguousarray(XP[idx]), self.h, self.sub)
+                args = (Xs, As, self.U_in[a * k:b * k], bool(self.log.throttle),
+                        np.ascontiguousarray(ENV[idx]), np.ascontiguousarray(G[a * k:b * k]),
+                        PP9 if k9 else np.ascontiguousarray(PP[idx]),
+                        np.ascontiguousarray(XP[idx]), self.h, self.sub // k)
+                if k9:
+                    o, good = kernel9.replay_batch9(*args, k)
+                else:
+                    o, good = self._k.replay_batch(*args, False, k)
                 X[idx, :Xs.shape[1]] = Xs
                 ACT[idx] = As
                 out[idx, a:b] = o
-                ok[idx] &= k
+                ok[idx] &= good
         return out, ok
 
     def _reanchor(self, X, out, variants, i):

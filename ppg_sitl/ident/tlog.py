@@ -97,6 +97,12 @@ UNTIMED_MAX_S = 1.0
 SERVO_INTERPOLATE = True
 #: the throttle of a row is the command at the row's time (the brakes: at the midpoint to the next)
 THROTTLE_AT_ROW_TIME = True
+#: servo reports denser than the IMU rows give the replay several inputs a row (Log.inputs_fine):
+#: one input held over a 10 Hz row passed the 2.84 Hz roll mode of a relative-roll overlay at 0.87
+#: of its amplitude (SERVO_OUTPUT_RAW at 50 Hz beside HIGHRES_IMU at 10 Hz: k_roll 1409 +- 32
+#: against 1500; with 5 inputs a row 1490 +- 27)
+SERVO_SUBSAMPLE = True
+SUBSAMPLE_MAX = 20
 
 
 def _untimed(last_t: float, last_stamp, m) -> float:
@@ -261,4 +267,15 @@ def read_tlog(path: str | Path, vehicle=None) -> Log:
     log.input_source = "SERVO_OUTPUT_RAW"
     log.noise = {c: v for c, v in stated_noise(gps_acc, est_acc, bool(att)).items() if c in ch}
     log.imu_source = kind  # (the IMU message the rows are: named by the diagnosis's notes)
+    if SERVO_SUBSAMPLE and SERVO_INTERPOLATE and input_dt > 0 and log.dt >= 1.5 * input_dt:
+        # servo reports denser than the IMU rows: the replay takes k inputs a row (Log.inputs_fine),
+        # the brakes at each part's midpoint, the throttle at its start (as the rows' own, above)
+        k = min(int(round(log.dt / input_dt)), SUBSAMPLE_MAX)
+        span = np.minimum(np.append(np.diff(t), log.dt), 1.5 * log.dt)
+        start = (t[:, None] + span[:, None] * (np.arange(k)[None, :] / k)).ravel()
+        part_mid = start + np.repeat(span, k) * (0.5 / k)
+        when = (part_mid, part_mid, start if THROTTLE_AT_ROW_TIME else part_mid)
+        uf = [np.interp(w, St[keep], S[keep, c]) for w, c in zip(when, (1, 2, 3))]
+        log.inputs_fine = np.column_stack([uf[2], uf[0] * max_defl, uf[1] * max_defl])
+        log.input_sub = k
     return log
