@@ -152,3 +152,23 @@ def test_streamed_csv_is_the_written_csv(tmp_path, monkeypatch):
     openloop.write_csv(b, names2, rows2)
     assert a.read_bytes() == b.read_bytes()
     np.testing.assert_array_equal(rows, rows2)
+
+
+def test_compiled_formatter_writes_pythons_bytes():
+    """csvfmt.csv_bytes is "%.9g" per value at every magnitude, with the rows it cannot round
+    for certain (ties, NaN, infinities, subnormals) from Python's formatter."""
+    from ppg_sitl.analysis import csvfmt
+
+    rng = np.random.default_rng(3)
+    p = 10.0 ** np.arange(-25, 26)
+    special = [0.0, -0.0, 0.5, 1.5, 2.5, 1e-4, 9.999999995e-5, 99999999.5, 123456789.5, 999999999.5,
+               1e9, 1e16, 1e22, 1e23, 5e-324, 2.2250738585072014e-308, 1.7976931348623157e308,
+               np.nan, np.inf, -np.inf, 0.1, 0.3]
+    vals = np.concatenate([
+        10.0 ** rng.uniform(-300, 300, 20000) * rng.choice([-1.0, 1.0], 20000),
+        rng.normal(0.0, 10.0, 20000), np.round(rng.normal(0.0, 100.0, 5000), 4),
+        np.arange(5000) * 0.0025, special,
+        np.nextafter(p, 0.0), p, np.nextafter(p, np.inf), p * (1.0 - 5e-10), p * (1.0 + 5e-10)])
+    rows = np.resize(vals, (len(vals) // 8 + 1) * 8).reshape(-1, 8)
+    want = "".join(",".join(f"{v:.9g}" for v in r) + "\r\n" for r in rows.tolist()).encode()
+    assert csvfmt.csv_bytes(rows) == want

@@ -11,12 +11,14 @@ paper compares these with flight data in Figs. 3-5).
 from __future__ import annotations
 
 import csv
+import io
 import math
 import time
 from pathlib import Path
 
 import numpy as np
 
+from ppg_sitl.analysis import csvfmt
 from ppg_sitl.analysis.trim import trim_glide
 from ppg_sitl.model import dynamics9 as d9
 from ppg_sitl.model import loop
@@ -115,8 +117,10 @@ def simulate(model: Model, duration_s: float, maneuver: str = "differential-impu
              output_rate_hz: float = 50.0, alt_msl_m: float = 1000.0, sink=None):
     """Run open loop from the steady glide. Returns (column names, rows array).
 
-    ``sink(names, rows_block)``, if given, receives the rows block by block as they are
-    computed (the first call with no rows): :func:`simulate_to_csv` writes them meanwhile.
+    ``sink(names, rows_block, lines)``, if given, receives the rows block by block as they
+    are computed, with their CSV lines (bytes, :func:`ppg_sitl.analysis.csvfmt.csv_bytes`,
+    formatted in the worker thread; the first call has no rows and b""):
+    :func:`simulate_to_csv` writes them meanwhile.
 
     The inputs of every physics step are built first (vectorised); the steps, the actuator
     lags, the thrust-line loads and the output records then run in the compiled loop shared
@@ -159,14 +163,16 @@ def simulate(model: Model, duration_s: float, maneuver: str = "differential-impu
     # no sample (i0 = i1): loads the cached compiled loop now, so that its time shows apart
     loop.run_inputs(np.zeros(nx), act.copy(), U, False, env, NO_GUST, P, xp, base, dt, 1, every, n,
                     0, 0, nine, True, rec)
+    if sink is not None:
+        csvfmt.csv_bytes(np.zeros((1, len(names))))  # and the row formatter
     _stamp("kernels")
     trim = trim_glide(model, alt_msl_m=alt_msl_m, cache=True)  # cached: the solve's bits, no scipy
     X = trim.X.copy()
     X[0:3] += C_bn(X[10], X[11], X[12]) @ wind  # the glide is air-relative; the state is inertial
     X0 = d9.state9(X) if nine else X
     _stamp("trim")
-    # in blocks of whole output intervals; while the compiled loop (no GIL) runs block k + 1 in a
-    # worker thread, ``sink`` (the CSV writer) formats block k
+    # in blocks of whole output intervals; while the compiled loop and formatter (no GIL) run
+    # block k + 1 in a worker thread, ``sink`` (the CSV writer) writes block k
     block = every * max(1, CHUNK_STEPS // every)
     spans = [(a, min(a + block, n + 1)) for a in range(0, n + 1, block)]
 
@@ -179,7 +185,7 @@ def simulate(model: Model, duration_s: float, maneuver: str = "differential-impu
         _rows(rec[r0:r1], t_rows[r0:r1], imu_rot, bias, nine, rows[r0:r1])
         if b == n + 1:
             _stamp("loop")
-        return r0, r1
+        return r0, r1, (csvfmt.csv_bytes(rows[r0:r1]) if sink is not None else b"")
 
     if sink is None:
         for a, b in spans:
@@ -188,14 +194,14 @@ def simulate(model: Model, duration_s: float, maneuver: str = "differential-impu
         return names, rows
     from concurrent.futures import ThreadPoolExecutor
 
-    sink(names, rows[:0])
+    sink(names, rows[:0], b"")
     with ThreadPoolExecutor(1) as pool:
         fut = pool.submit(run, *spans[0])
         for k in range(len(spans)):
-            r0, r1 = fut.result()
+            r0, r1, lines = fut.result()
             if k + 1 < len(spans):
                 fut = pool.submit(run, *spans[k + 1])
-            sink(names, rows[r0:r1])
+            sink(names, rows[r0:r1], lines)
     _stamp("write")
     return names, rows
 
@@ -233,12 +239,9 @@ def _rows(rec, t, imu_rot, bias, nine, rows) -> None:
 def simulate_to_csv(path: str | Path, model: Model, duration_s: float, *args, **kwargs):
     """:func:`simulate` writing :func:`write_csv`'s file while it runs. Returns (names, rows)."""
     path = Path(path)
-    with path.open("w", newline="") as fh:
-        def sink(names, block):
-            if not len(block):
-                csv.writer(fh).writerow(names)
-            else:
-                _write_rows(fh, block)
+    with path.open("wb") as fh:
+        def sink(names, block, lines):
+            fh.write(_header(names) if not len(block) else lines)
 
         try:
             return simulate(model, duration_s, *args, sink=sink, **kwargs)
@@ -248,18 +251,19 @@ def simulate_to_csv(path: str | Path, model: Model, duration_s: float, *args, **
             raise
 
 
-def _write_rows(fh, rows) -> None:
-    fmt = ",".join(["%.9g"] * rows.shape[1]) + "\r\n"
-    fh.write("".join(fmt % tuple(r) for r in rows.tolist()))
+def _header(names) -> bytes:
+    out = io.StringIO()
+    csv.writer(out).writerow(names)
+    return out.getvalue().encode()
 
 
 def write_csv(path: str | Path, names, rows) -> None:
     """The rows as CSV, 9 significant digits (what csv.writer with f"{v:.9g}" writes, CRLF)."""
     rows = np.asarray(rows, float)
-    with Path(path).open("w", newline="") as fh:
-        csv.writer(fh).writerow(names)
+    with Path(path).open("wb") as fh:
+        fh.write(_header(names))
         if len(rows):
-            _write_rows(fh, rows)
+            fh.write(csvfmt.csv_bytes(rows.reshape(len(rows), -1)))
 
 
 def plot(path: str | Path, names, rows, title: str = "") -> None:
