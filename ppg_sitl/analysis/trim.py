@@ -152,7 +152,10 @@ def _glide_cache_path(model: Model, u, alt_msl_m: float, guess) -> Path | None:
         h.update(str(part).encode() + b"\0")
     for a in (model.P, model.extra, u):
         h.update(np.ascontiguousarray(a, dtype=float).tobytes())
-    return _trim_cache_dir() / f"glide-{h.hexdigest()[:24]}.json"
+    try:
+        return _trim_cache_dir() / f"glide-{h.hexdigest()[:24]}.json"
+    except (RuntimeError, KeyError):  # no home directory: solve every time
+        return None
 
 
 def _cache_read(path: Path):
