@@ -19,6 +19,7 @@ and a verb raises :class:`CliError` for what only shows once they are parsed.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import sys
@@ -503,6 +504,10 @@ def main(argv=None) -> int:
     else:
         parser = build_parser()
     args = parser.parse_args(argv)
+    if entry and args.verb == "simulate":
+        # a short process ending in os._exit: no cyclic garbage worth collecting, and numba's
+        # start-up allocates enough to run the collector many times (~0.05 s of CPU)
+        gc.disable()
     rc = ca.main_exit(args.func, args, args.verb)
     if entry and args.verb == "simulate":
         # its files are closed: end without tearing the interpreter down (numba, numpy:
