@@ -13,7 +13,10 @@ process spends its time (median per part, from the stamps ``simulate`` writes to
 $PPG_SITL_TIMES in those same runs): start + imports, kernel load (numba's start-up and the
 cached compiled loop), trim, loop (the CSV rows of each block written meanwhile), the last
 block's write, exit.
-Usage: ``python benchmarks/bench_simulate.py [--repeat 5] [--duration 600]``.
+``--before REF`` also runs the ``simulate`` of an older commit in the same alternation (its
+``ppg_sitl`` exported with ``git archive`` to a temporary directory, put first on PYTHONPATH,
+with its own numba cache there): the before/after figures of one run.
+Usage: ``python benchmarks/bench_simulate.py [--repeat 5] [--duration 600] [--before REF]``.
 """
 
 from __future__ import annotations
@@ -90,6 +93,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--duration", type=float, default=600.0)
+    ap.add_argument("--before", help="a git commit of this repository to time beside (the old code)")
     a = ap.parse_args(argv)
     exe = Path(sys.executable)
     ours_cmd = [str(exe.with_name("ppg-sitl")), "simulate", "--duration", f"{a.duration:g}",
@@ -98,14 +102,27 @@ def main(argv=None) -> int:
         script = Path(d) / "jsb.py"
         script.write_text(JSBSIM_SCRIPT)
         jsb_cmd = [str(exe), str(script), f"{a.duration:g}", "j.csv"]
+        old_cmd, old_env = None, None
+        if a.before:
+            old = Path(d) / "before"
+            old.mkdir()
+            tar = subprocess.run(["git", "-C", str(Path(__file__).resolve().parents[1]), "archive",
+                                  a.before, "ppg_sitl"], check=True, capture_output=True).stdout
+            subprocess.run(["tar", "x", "-C", str(old)], input=tar, check=True)
+            old_env = dict(os.environ, PYTHONPATH=str(old), XDG_CACHE_HOME=str(old / "cache"))
+            old_cmd = [str(exe), "-m", "ppg_sitl.cli", *ours_cmd[1:-1], "b.csv"]
+            _time(old_cmd, d, old_env)  # compiles the old kernels into its own cache
         _time(ours_cmd, d)       # warm the numba cache and the file cache, not counted
         _time(jsb_cmd, d)
-        ours, jsb, parts = [], [], []
+        ours, jsb, parts, before = [], [], [], []
         for _ in range(a.repeat):
             wall, p = _time_ours(ours_cmd, d, Path(d) / "times.json")
             ours.append(wall)
             parts.append(p)
             jsb.append(_time(jsb_cmd, d))
+            if old_cmd:
+                before.append(_time(old_cmd, d, old_env))
+        same = (not old_cmd) or (Path(d) / "b.csv").read_bytes() == (Path(d) / "x.csv").read_bytes()
         rows_ours = sum(1 for _ in open(Path(d) / "x.csv")) - 1
         rows_jsb = sum(1 for _ in open(Path(d) / "j.csv")) - 1
     mo, mj = statistics.median(ours), statistics.median(jsb)
@@ -115,6 +132,10 @@ def main(argv=None) -> int:
     print(f"  JSBSim paraglider script             {mj:6.2f}   ({rows_jsb} rows)  "
           f"runs {' '.join(f'{x:.2f}' for x in jsb)}")
     print(f"  ratio ours / JSBSim: {mo / mj:.2f}")
+    if before:
+        mb = statistics.median(before)
+        print(f"  before ({a.before}): {mb:6.2f}   runs {' '.join(f'{x:.2f}' for x in before)}; "
+              f"ratio to JSBSim {mb / mj:.2f}; CSV {'identical' if same else 'DIFFERS'}")
     print("  ours, median per part (s): " + ", ".join(
         f"{name} {statistics.median(p[name] for p in parts):.2f}" for name, _, _ in PARTS))
     return 0
