@@ -259,6 +259,13 @@ class Guidance:
         if abs(err) < 0.5 * l1:
             self._loiter_i = max(-0.3 * r, min(0.3 * r, self._loiter_i + err * LOITER_KI * self.dt_s))
         corr = math.atan2(err + self._loiter_i, l1)
+        # the set point turns at V_g / R only while the vehicle flies along the circle: its bearing
+        # from the centre moves at the ground speed along the tangent.  Flying across or away from
+        # the tangent (a gust, a heading that fell behind) the set point stops: so does the
+        # feed-forward (cos of the measured course against the tangent: near the tangent the
+        # payload's swing in the measured course changes it to second order only)
+        align = math.cos(math.atan2(vel[1], vel[0]) - tangent)
+        ff *= align if align > 0.0 else 0.0
         course = wrap_pi(tangent + direction * corr + ff * LOITER_LAG_S)
         return course, err, ff
 
