@@ -157,8 +157,11 @@ def run_main(args) -> int:
         # are closed, so end here rather than tear the interpreter down (numba, numpy: 60-250 ms
         # the caller waits for)
         logging.shutdown()
-        sys.stdout.flush()
-        sys.stderr.flush()
+        for f in (sys.stdout, sys.stderr):
+            try:
+                f.flush()
+            except (OSError, ValueError):  # a closed pipe: nothing more to say
+                pass
         os._exit(rc)
     return rc
 
