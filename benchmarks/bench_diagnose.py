@@ -16,7 +16,8 @@ Prints
     effects (both found, parameters within 3 sigma).
   * ``--tlogs N``: N tlogs of ``ppg-sitl run --param SIM_WIND_SPD=4 --param SIM_WIND_DIR=60``
     (seeds 1..N, 90 s, bundled autopilot) diagnosed across the library: the coverage of the
-    stated sigmas of the wind (errors within 1, 2 and 3 sigma).
+    stated sigmas of the wind (errors within 1, 2 and 3 sigma), and of the IMU turn-on biases the
+    runs drew (their truth CSV) where imu_bias is named beside the wind.
 Not a test: no pass/fail; the targets are printed beside the figures.
 """
 
@@ -46,12 +47,17 @@ def tlog_coverage(model, n: int, speed: float = 4.0, from_deg: float = 60.0) -> 
 
     truth = {"wind_n_m_s": -speed * math.cos(math.radians(from_deg)),
              "wind_e_m_s": -speed * math.sin(math.radians(from_deg))}
-    zs = []
+    import csv
+
+    from ppg_sitl.sitl.logs import IMU_BIAS_COLUMNS
+
+    zs, zb = [], []
     for seed in range(1, n + 1):
         with tempfile.TemporaryDirectory() as d:
             cmd = [sys.executable, "-m", "ppg_sitl.cli", "run", "--speedup", "max", "--duration", "90",
                    "--param", f"SIM_WIND_SPD={speed}", "--param", f"SIM_WIND_DIR={from_deg}",
-                   "--seed", str(seed), "--gcs-port", "0", "--api-port", "0", "--log-dir", d]
+                   "--seed", str(seed), "--gcs-port", "0", "--api-port", "0", "--log-dir", d,
+                   "--truth-log"]
             r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
             logs = list(Path(d).glob("*.tlog"))
             if r.returncode != 0 or not logs:
@@ -62,6 +68,9 @@ def tlog_coverage(model, n: int, speed: float = 4.0, from_deg: float = 60.0) -> 
             except Exception as exc:  # (a run cut short leaves an empty tlog)
                 print(f"  tlog seed {seed}: {exc}")
                 continue
+            with open(next(Path(d).glob("*-truth.csv"))) as f:
+                first = next(csv.DictReader(f))
+            drawn = {c: float(first[c]) for c in IMU_BIAS_COLUMNS}
         dg = diagnose(model, log)
         if "wind_n_m_s" not in dg.parameters:
             print(f"  tlog seed {seed}: {dg.cause} (no wind)")
@@ -69,14 +78,24 @@ def tlog_coverage(model, n: int, speed: float = 4.0, from_deg: float = 60.0) -> 
         z = [(dg.parameters[p]["value"] - v) / dg.parameters[p]["sigma"] for p, v in truth.items()]
         zs += z
         wn, we = (dg.parameters[p]["value"] for p in truth)
+        bias = ""
+        if "gyro_bias_x" in dg.parameters:
+            b = [(dg.parameters[p]["value"] - v) / dg.parameters[p]["sigma"] for p, v in drawn.items()]
+            zb += b
+            bias = "; imu_bias error/sigma " + " ".join(f"{x:+.1f}" for x in b)
         print(f"  tlog seed {seed}: {'+'.join(dg.causes) or dg.cause}  {math.hypot(wn, we):.3f} m/s from "
-              f"{math.degrees(math.atan2(-we, -wn)) % 360.0:.1f} deg; error/sigma n {z[0]:+.2f} e {z[1]:+.2f}",
-              flush=True)
+              f"{math.degrees(math.atan2(-we, -wn)) % 360.0:.1f} deg; error/sigma n {z[0]:+.2f} e {z[1]:+.2f}"
+              f"{bias}", flush=True)
     if zs:
         z = np.abs(zs)
         print(f"tlog wind coverage over {len(z) // 2} logs ({len(z)} components): within 1 sigma "
               f"{np.mean(z <= 1):.2f} (0.68 if honest), 2 sigma {np.mean(z <= 2):.2f} (0.95), "
               f"3 sigma {np.mean(z <= 3):.2f} (0.997)")
+    if zb:
+        z = np.abs(zb)
+        print(f"tlog imu_bias coverage over {len(z) // 6} logs naming it ({len(z)} components, the drawn "
+              f"turn-on biases): within 1 sigma {np.mean(z <= 1):.2f}, 2 sigma {np.mean(z <= 2):.2f}, "
+              f"3 sigma {np.mean(z <= 3):.2f}")
 
 
 def main() -> int:

@@ -37,6 +37,11 @@ GRID_S = 30.0
 #: time blocks of the cluster-robust (sandwich) uncertainty (ppg_sitl.ident.fit): longer than the
 #: correlation time of a navigation filter's errors, short enough for several in a training part
 BLOCK_S = 6.0
+#: inputs rebuilt from samples sparser than the log's rows (a tlog's 4 Hz SERVO_OUTPUT_RAW beside
+#: 10 Hz HIGHRES_IMU) are uncertain between the samples: what that uncertainty makes of each
+#: channel is part of its noise (_Data._input_noise).  Without it a nominal run's tlog named
+#: line_twist (score 1993) that the same flight with 50 Hz servo reports does not
+INPUT_NOISE = True
 #: channels the initial state of a segment after a gap is fitted in (a steady wind leaves them alone)
 IC_CHANNELS = ("gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z", "roll", "pitch", "yaw")
 
@@ -63,6 +68,11 @@ class Candidate:
     #: lag parameters fitted below the log's input floor, with their values and sigmas: not
     #: counted for the significance (see _judge)
     unresolved: dict = field(default_factory=dict)
+    #: effects seen through a mode the log's inputs do not pass (effect -> (Hz, fidelity))
+    unresolved_modes: dict = field(default_factory=dict)
+    #: some parameter change lies below the input floor or acts through a mode beyond what the
+    #: log's inputs pass (not named, and not in the way of a candidate that is: _unresolvable)
+    beyond_log: bool = False
 
     def summary(self) -> dict:
         return {"name": self.name, "score": float(self.score),
@@ -131,10 +141,43 @@ class _Data:
             self.train.append(m)
             self.held.append(~m)
         self.nominal = fx.nominal_variant(model, log.brake_rate)
+        if INPUT_NOISE:
+            self._input_noise(log)
         # a segment after a gap starts mid-flight: fit its initial state (nominal model, first seconds)
         for rp in self.reps[1:]:
             fit_initial(rp, self.nominal, self._weighted_prefix)
         self.nominal_out = [rp.run([self.nominal])[0][0] for rp in self.reps]
+
+    def _input_noise(self, log: Log) -> None:
+        """Inputs rebuilt from samples sparser than the rows (``Log.inputs_alt``): the nominal
+        replay is run again on the second reconstruction, and the RMS of the difference it makes
+        in each channel's residual is added to that channel's noise sigma (in quadrature), as the
+        part of the misfit the log's inputs cannot account for.  Kept per segment in
+        ``rp.input_sigma``."""
+        alt = getattr(log, "inputs_alt", None)
+        if alt is None or len(alt) != len(log.t):
+            return
+        for rp, (a, b) in zip(self.reps, log.segments):
+            if getattr(rp, "every", 1) != 1:
+                continue
+            o = rp.run([self.nominal])[0][0]
+            saved = rp.U, getattr(rp, "U_in", None)
+            rp.U = np.ascontiguousarray(alt[a:b], dtype=float)
+            if saved[1] is not None:
+                rp.U_in = rp.U
+            try:
+                oa = rp.run([self.nominal])[0][0]
+            finally:
+                rp.U = saved[0]
+                if saved[1] is not None:
+                    rp.U_in = saved[1]
+            d = rp.residual(rp.predict(o, self.nominal)) - rp.residual(rp.predict(oa, self.nominal))
+            extra = np.zeros(len(rp.channels))
+            for j in range(len(rp.channels)):
+                x = d[:, j][np.isfinite(d[:, j])]
+                extra[j] = float(np.sqrt(np.mean(x * x))) if len(x) else 0.0
+            rp.input_sigma = extra
+            rp.sigma = np.sqrt(rp.sigma ** 2 + extra ** 2)
 
     def _weighted_prefix(self, rp, out_c, stop):
         r = rp.residual(rp.predict(out_c, self.nominal))[:stop] / rp.sigma
@@ -457,11 +500,24 @@ def _judge(data: _Data, model, effs, problems, ref_ch: dict, k_ln: float, new_k:
         # log's input samples is not resolved (the commands between the samples are not in the
         # log; rebuilt between 4 Hz servo reports, nominal flights fitted brake lags of 0.06-0.09
         # s that 50 Hz reports of the same flights put at 0): it is not significant
+        unresolved_modes, beyond = {}, False
         floor = data.log.input_floor_s()
         lag = np.array([q in fx.LAG_PARAMS for q in e.params]) & (np.abs(p.x - nom) < floor)
         unresolved = {q: (float(p.x[j]), float(sg[j])) for j, q in enumerate(e.params)
                       if lag[j] and z[j] > SIG_MIN}
         z = np.where(lag, 0.0, z)
+        # the same floor for a mode: an effect seen through a mode the log's input samples pass at
+        # less than MODE_FIDELITY of its amplitude is not resolved (the fit would bend its
+        # parameters to make up for the inputs' loss)
+        for off, fe, xe in _free_parts(e, p.x):
+            if fe.name in MODE_FLOOR_EFFECTS:
+                f_hz, fid = _mode_fidelity(data, model, fe, xe)
+                if fid < MODE_FIDELITY:
+                    sl = slice(off, off + len(xe))
+                    beyond = True
+                    if np.max(z[sl]) > SIG_MIN:
+                        unresolved_modes[fe.name] = (f_hz, fid)
+                    z[sl] = 0.0
         k = len(p.x) if new_k is None else new_k
         z = z[len(z) - k:]
         sig = float(np.max(z)) if len(z) else 0.0
@@ -474,8 +530,67 @@ def _judge(data: _Data, model, effs, problems, ref_ch: dict, k_ln: float, new_k:
         if unresolved and c.score > SCORE_MIN:
             c.unresolved = unresolved
             c.note = (c.note + "; " if c.note else "") + _floor_note(data.log, unresolved)
+        c.beyond_log = bool(beyond or (lag.any() and data.log.input_interval_s > data.log.dt))
+        if unresolved_modes and c.score > SCORE_MIN:
+            c.unresolved_modes = unresolved_modes
+            c.note = (c.note + "; " if c.note else "") + _mode_note(data.log, unresolved_modes)
         cands.append(c)
     return cands, res_by
+
+
+def _unresolvable(c: Candidate) -> bool:
+    """Not strong only because the log cannot resolve it (input floor, mode fidelity)."""
+    return not c.strong and bool(c.unresolved or c.unresolved_modes or c.beyond_log)
+
+
+#: effects whose parameters are judged against the input fidelity at their mode (relative_roll
+#: has its own note, _roll_mode_note)
+MODE_FLOOR_EFFECTS = ("line_twist",)
+
+
+def _free_parts(e, x):
+    """(offset, effect, its parameters) of each free effect of ``e`` (a stack or one effect)."""
+    free = getattr(e, "free", None) or [e]
+    out, off = [], 0
+    for fe in free:
+        n = len(fe.params)
+        out.append((off, fe, np.asarray(x[off:off + n], float)))
+        off += n
+    return out
+
+
+def _mode_fidelity(data: _Data, model, effect, x) -> tuple[float, float]:
+    """(mode Hz, the fidelity the log's inputs pass it at: :func:`input_fidelity`) of an effect
+    with a ``mode_hz`` at parameters ``x``, about the first segment's glide trim."""
+    key = (effect.name, tuple(np.round(np.asarray(x, float), 12)))
+    cache = data.__dict__.setdefault("_modes", {})
+    if key not in cache:
+        log, rp = data.log, data.reps[0]
+        X, thrust = rp._trim(data.nominal)
+        u = np.array([thrust, rp.U[0, 1], rp.U[0, 2]], float)
+        try:
+            f = effect.mode_hz(model, x, X, u, rp.rho_env)
+        except Exception:  # pragma: no cover - a singular linearisation: no floor
+            cache[key] = (0.0, 1.0)
+            return cache[key]
+        row_hz = 1.0 / log.dt if log.dt > 0 else math.inf
+        in_hz = 1.0 / log.input_interval_s if log.input_interval_s > 0 else math.inf
+        cache[key] = (f, input_fidelity(f, row_hz, in_hz))
+    return cache[key]
+
+
+def _mode_note(log: Log, modes: dict) -> str:
+    src = log.input_source or "the inputs"
+    parts = []
+    for name, (f, fid) in modes.items():
+        need = next((r for r in range(1, 1001) if input_fidelity(f, 1.0 / log.dt if log.dt > 0 else math.inf,
+                                                                   r) >= MODE_FIDELITY), None)
+        how = (f"; {src} at {need} Hz or more would resolve it (SET_MESSAGE_INTERVAL)"
+               if need is not None and log.input_interval_s > 0 else "")
+        parts.append(f"{name} acts through a {f:.2g} Hz mode that the log's inputs ({src} at "
+                     f"{1.0 / max(log.input_floor_s(), 1e-9):.3g} Hz) pass at {fid:.2f} of its amplitude "
+                     f"({MODE_FIDELITY:g} needed): not resolved by this log{how}")
+    return "; ".join(parts)
 
 
 def _floor_note(log: Log, unresolved: dict) -> str:
@@ -547,6 +662,7 @@ def _combine(data: _Data, model, effs, problems, best: Candidate, best_effect, b
         c2, _ = _judge(data, model, tries, probs, ref_ch, k_ln)
         c2.sort(key=lambda c: -c.score)
         summaries.append([{**c.summary(), "on_top_of": "+".join(e.name for e in chosen)} for c in c2])
+        c2 = [c for c in c2 if not _unresolvable(c)]
         top = c2[0] if c2 and c2[0].strong else None
         if top is None:
             break
@@ -730,20 +846,26 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
     cands, res_by = _judge(data, model, effs, problems, J0_ch, k_ln)
     cands.sort(key=lambda c: -c.score)
     cause, separating, twin_names, combo = "none", "", [], None
-    best = cands[0] if cands and cands[0].strong else None
+    # a candidate the log cannot resolve (its lags below the input floor, its mode beyond what the
+    # inputs pass) neither is named nor stands in the way of one that is
+    ranked = [c for c in cands if not _unresolvable(c)]
+    best = ranked[0] if ranked and ranked[0].strong else None
     if cands and not cands[0].strong and cands[0].score > SCORE_MIN:
         c = cands[0]
         why = [w for w, bad in (("no parameter is significant" + (" (its lags are below the log's input "
-                                 "floor)" if c.unresolved else ""), c.significance <= SIG_MIN),
+                                 "floor)" if c.unresolved else "") + (" (its mode is beyond what the log's "
+                                 "inputs pass)" if c.unresolved_modes else ""), c.significance <= SIG_MIN),
                                 ("the gain is not in its signature channels",
                                  c.signature_share < SIGNATURE_SHARE)) if bad]
         notes.append(f"best candidate {c.name}: not named, {' and '.join(why)}")
     for c in cands:  # a lag the data would show with denser input samples: say which would
         if c.unresolved and c.score > SCORE_MIN and c.signature_share >= SIGNATURE_SHARE:
             notes.append(f"{c.name}: {_floor_note(log, c.unresolved)}")
+        if c.unresolved_modes and c.score > SCORE_MIN and c.signature_share >= SIGNATURE_SHARE:
+            notes.append(_mode_note(log, c.unresolved_modes))
     if best is not None:
         # as good: the held-out cost difference is not significant (BIC scale, autocorrelation-corrected)
-        twins = [c for c in cands if c is not best and c.score > SCORE_MIN
+        twins = [c for c in ranked if c is not best and c.score > SCORE_MIN
                  and (c.J_held - best.J_held) / max(c.inflation, best.inflation)
                  < SCORE_MIN + k_ln * (len(c.x) + len(best.x))]
         combo = None

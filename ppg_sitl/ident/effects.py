@@ -390,6 +390,30 @@ class LineTwist(_Base):
     def random(self, model, rng):
         return {"k": model.P[pk.K_YAW] * rng.uniform(0.4, 0.6), "c": model.P[pk.C_YAW] * rng.uniform(2.0, 3.0)}
 
+    def mode_hz(self, model, x, X, u, env) -> float:
+        """Damped frequency (Hz) of the relative-yaw mode the line twist (k, c = x) sets: the
+        eigenvalue of the 8-DOF model linearised about the glide (X, u, env) whose eigenvector is
+        mostly relative yaw (the default vehicle: 0.77 Hz, the payload's 1.3 s yaw ripple)."""
+        from ppg_sitl.model import dynamics as d8
+
+        P = model.P.copy()
+        P[pk.K_YAW], P[pk.C_YAW] = float(x[0]), float(x[1])
+        X0, u = np.asarray(X[:16], float).copy(), np.asarray(u, float)
+        keep = [i for i in range(d8.N_STATE) if i not in (d8.IPSI, d8.IN, d8.IE, d8.ID)]
+        A = np.empty((len(keep), len(keep)))
+        for j, s in enumerate(keep):
+            h = 1e-6 * max(1.0, abs(X0[s]))
+            Xp, Xm = X0.copy(), X0.copy()
+            Xp[s] += h
+            Xm[s] -= h
+            A[:, j] = (d8.derivatives(Xp, u, env, P, model.extra)[keep]
+                       - d8.derivatives(Xm, u, env, P, model.extra)[keep]) / (2.0 * h)
+        lam, V = np.linalg.eig(A)
+        V = np.abs(V) / np.linalg.norm(V, axis=0)
+        share = V[keep.index(d8.IPSPC)] + V[keep.index(d8.IRPC)] / np.maximum(np.abs(lam), 1e-9)
+        share = np.where(np.abs(lam.imag) > 0.0, share, 0.0)
+        return float(abs(lam[int(np.argmax(share))].imag) / (2.0 * math.pi))
+
 
 class ApparentMassScale(_Base):
     name = "apparent_mass"

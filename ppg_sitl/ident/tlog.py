@@ -254,12 +254,23 @@ def read_tlog(path: str | Path, vehicle=None) -> Log:
         # thrust half a row ahead (a nominal run tlog: motor_tau_s 0.042 +- 0.004 s fitted)
         when = (mid, mid, t) if THROTTLE_AT_ROW_TIME else (mid, mid, mid)
         u = [np.interp(w, St[keep], S[keep, c]) for w, c in zip(when, (1, 2, 3))]
+        # the nearest report at the same times: a second reconstruction, as plausible, whose
+        # difference from the linear one is about the linear one's own error (see Log.inputs_alt)
+        Sk, Tk = S[keep], St[keep]
+        alt = []
+        for w, c in zip(when, (1, 2, 3)):
+            i = np.clip(np.searchsorted(Tk, w), 1, len(Tk) - 1)
+            near = np.where(np.abs(Tk[i] - w) < np.abs(Tk[i - 1] - w), i, i - 1)
+            alt.append(Sk[near, c])
     else:
         u = [S[j, c] for c in (1, 2, 3)]
+        alt = None
     ds = np.diff(np.unique(S[:, 0]))
     input_dt = float(np.median(ds)) if len(ds) else 0.0
     inputs = np.column_stack([u[2], u[0] * max_defl, u[1] * max_defl])
     log = validate(t - t[0], inputs, True, ch, src, lambda i: f"{kind} message {int(I[i, 7])}")
+    if alt is not None and input_dt > 1.01 * log.dt:  # (reports sparser than the rows)
+        log.inputs_alt = np.column_stack([alt[2], alt[0] * max_defl, alt[1] * max_defl])
     log.alt0_m = float(alt0)
     log.brake_rate = float(vehicle.brakes.rate_per_s) if vehicle is not None else 1.0
     log.source = src
