@@ -152,6 +152,36 @@ def test_loiter_holds_the_radius(wind):
     assert p[0] * v[1] - p[1] * v[0] < 0
 
 
+def test_loiter_capture_holds_its_line_in_an_unknown_cross_wind():
+    """The approach to a circle is a line fixed when the capture begins (to its tangent point),
+    flown as a track: a cross wind the guidance does not know (a gust) is flown back onto it.
+    3 m/s across a 340 m approach: 21 m off the line at worst (54 m when the capture aimed at the
+    tangent point from wherever the vehicle was, the drift carried along)."""
+
+    class Gusty(Plant):
+        def nav(self):
+            n = super().nav()
+            n.wind_ned_m_s = np.zeros(3)  # the gust is not in the estimate
+            return n
+
+    g = Guidance()
+    r, start = 60.0, np.array([0.0, 400.0])
+    plant = Gusty(pos=tuple(start), yaw=-math.pi / 2, wind=(3.0, 0.0))
+    tg = Target("loiter", 0.0, 0.0, 200.0, radius_m=r, direction=1)
+    bearing = math.pi / 2 + math.acos(r / float(np.hypot(*start)))  # centre -> tangent point
+    u = np.array([r * math.cos(bearing), r * math.sin(bearing)]) - start
+    u /= np.linalg.norm(u)
+    worst = 0.0
+    for _ in range(600):
+        plant.step(g.update(plant.nav(), tg, tuple(plant.pos)), 0.1)
+        if g._loiter_on:
+            break
+        d = plant.pos - start
+        worst = max(worst, abs(float(d[0] * u[1] - d[1] * u[0])))
+    assert g._loiter_on and abs(float(np.hypot(*plant.pos)) - r) < 0.2 * r
+    assert worst <= 30.0, worst
+
+
 def test_glide_landing_cuts_the_motor_into_the_wind():
     g = Guidance()
     wind = (3.0, 0.0)  # from the south: final heads south
