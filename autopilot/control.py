@@ -65,7 +65,10 @@ HDG_SLEW_RAD = 0.1
 #: above 2 Hz, peak ~3 Hz, on a 0.05 command; the ripple clipping at zero brake leaked into the
 #: difference: box.plan cross-track 17.5 m max / 5.7 m rms, 5.2 / 1.5 m filtered).  0.2 s is a
 #: 0.8 Hz cut-off, well above the speed loop's closed-loop response (seconds); the integrator
-#: takes the unfiltered error (it averages anyway)
+#: takes the unfiltered error (it averages anyway).  The gain design models it
+#: (autopilot.gains.Weights.speed_filter_s, the same value): with the canopy's u_c, a 0.3 s brake
+#: lag and no low-pass in the design, the speed loop's Ki -0.30 / Kp -0.22 rang the brake sum at
+#: 1.07 Hz (0.007 deflection RMS there, calm); changing this time constant alone moved the ring
 SPD_U_TAU_S = 0.2
 #: a set point that does not itself turn: the heading integrator holds while the reference turns
 #: faster than this fraction of AP_HDG_RMAX (a heading step, a track's turn).  A set point moved

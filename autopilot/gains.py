@@ -15,8 +15,20 @@ reference (integral-type optimal servo restricted to I-PD output feedback: J = t
 A_cl^T P + P A_cl + Q + K^T R K = 0, minimised with Nelder-Mead; altitude and speed are
 designed together, they share the longitudinal dynamics).  The weights are the ``Weights``
 below: the inverse squares of the acceptable output error and input excursion (Bryson).  The
-speed loop's Kp is then capped at de* / sigma_u (the brake sum's trim margin above its stop over
-the noise of the u_c estimate): beyond, noise is clipped at the stop and rectified into brake.
+speed loop is designed on what it feeds back: the estimator's u_c (``_speed_estimate_row``: the
+payload's pitot less q_p EK_ARM, blind to the canopy's pitch relative to the payload, which the
+brake sum drives first: at 1.1 Hz it reads 1.8 times the canopy's u_c, ~30 deg ahead), its P part
+through the controller's low-pass (``Weights.speed_filter_s`` = control.SPD_U_TAU_S), the brake
+sum through the 50 Hz command hold only (``Weights.brake_sum_tau_s``; the winch is slew-limited,
+not lagged).  The previous design (the canopy's u_c, a 0.3 s brake lag, no low-pass; Ki -0.30
+and the Kp cap -0.22) had, in this model, a speed-loop mode at 6.5 rad/s growing at +0.34 1/s
+(it is the speed loop's own: +0.335 with the altitude loop open): the 1.07 Hz brake-sum limit
+cycle, bounded by the brake stop 0.013 below the trim.  On this model the LQ servo takes Kp to 0
+and Ki to -0.014 (speed loop: phase margin 67 deg at 0.42 rad/s, no phase crossover; altitude
+loop 10 deg at 1.5 rad/s, the payload's pitch swing, was 16 deg; ``_longitudinal_margins``).  The
+speed loop's Kp is capped at de* / sigma_u (the brake sum's trim margin above its stop over the
+noise of the u_c estimate: beyond, noise is clipped at the stop and rectified into brake); the
+design no longer reaches the cap.
 
 The heading loop adds roll-rate and roll-angle feedback to the I-PD (delta_r = ... - k_roll p_f -
 k_phi phi), and the whole brake-difference command passes a notch N(s) = (s^2 + wn^2) / (s^2 +
@@ -42,6 +54,10 @@ is no phase crossover (``_lateral_margins``, in the design record and `ppg-sitl 
 The turn-rate feed-forward is the inverse steady yaw-rate gain of the plant with the roll
 feedback closed, from the nonlinear model's steady turns (``_turn_rate_ff``; the linear model's
 value is kept in the design record).
+
+Measured, speed loop (calm, seed 0, box.plan straight legs; before -> after its redesign): brake
+sum 0.5-2 Hz 0.0080 -> 0.00022 RMS (1-1.2 Hz 0.0070 -> 0.00006), thrust 0.5-2 Hz 3.5 -> 5.2 N
+(altitude KD 87 -> 145), thrust std 14.8 -> 14.4 N, cross-track max/RMS 6.55/2.32 -> 4.97/1.44 m.
 
 Measured, calm air, seed 0 unless said (before -> after the notch design): payload yaw rate in
 the 0.5-1 Hz band on box.plan's straight legs 0.64 -> 0.16 deg/s RMS, brake difference there
@@ -142,6 +158,15 @@ class Weights:
     roll_damper: float = 0.3  #: brake difference per rad/s of (low-passed) payload roll rate (AP_HDG_KROLL)
     rate_filter_s: float = 0.4  #: low-pass of the yaw rate in the heading loop's D part (AP_HDG_RTAU)
     speed_noise_m_s: float = 0.06  #: high-frequency noise of the u_c estimate (closed-loop runs: ~0.063)
+    #: the low-pass of u_c in the speed loop's P part (autopilot.control.SPD_U_TAU_S), in the design
+    speed_filter_s: float = 0.2
+    #: the brake sum's small-signal lag in the speed loop's design: the winch is only slew-rate
+    #: limited (1 deflection/s, far above the loop's ~0.01 ripple at 1 Hz), so what lags is the
+    #: 50 Hz command hold (the heading loop keeps ``brake_tau_s``)
+    brake_sum_tau_s: float = 0.03
+    #: the speed loop feeds back the estimator's u_c (the payload's pitot less q_p EK_ARM, scaled by
+    #: the EK_UC fit), not the canopy's: ``measured_speed=False`` designs on the canopy's u_c
+    measured_speed: bool = True
     #: the brake-difference notch at the payload's relative-yaw mode (``_relative_yaw_mode``), and its
     #: damping (width); ``notch=False`` designs without it (AP_HDG_NOTCH 0)
     notch: bool = True
@@ -167,8 +192,9 @@ def _lq_cost(A_cl, Q, X0, margin: float = MARGIN) -> float:
     return float(np.trace(P @ X0))
 
 
-def _servo_design(A, B, C, Cd, q_y, R, x0_gains, signs, Qx=None, margin: float = MARGIN):
-    """Optimal I-PD gains for plant (A, B), outputs y = C x (one per input), derivatives Cd x.
+def _servo_design(A, B, C, Cd, q_y, R, x0_gains, signs, Qx=None, margin: float = MARGIN, Ci=None):
+    """Optimal I-PD gains for plant (A, B), outputs y = C x (one per input), derivatives Cd x
+    (``Ci``: the outputs the integrators take, when not C, e.g. C's before a low-pass).
 
     Gain vector g = per loop (ki, kp, kd) (>= 0, times ``signs``); u_i = ki z_i - kp y_i - kd yd_i,
     z_i' = r_i - y_i.  The cost is that of the deviation from the steady state after unit steps
@@ -177,8 +203,9 @@ def _servo_design(A, B, C, Cd, q_y, R, x0_gains, signs, Qx=None, margin: float =
     from scipy.optimize import minimize
 
     n, m = B.shape
-    # steady state for unit reference steps: A x + B u = 0, C x = r
-    M = np.block([[A, B], [C, np.zeros((m, m))]])
+    Ci = C if Ci is None else Ci
+    # steady state for unit reference steps: A x + B u = 0, Ci x = r
+    M = np.block([[A, B], [Ci, np.zeros((m, m))]])
     rhs = np.vstack([np.zeros((n, m)), np.eye(m)])
     ss = np.linalg.lstsq(M, rhs, rcond=None)[0]
     x_ss, u_ss = ss[:n], ss[n:]
@@ -187,7 +214,7 @@ def _servo_design(A, B, C, Cd, q_y, R, x0_gains, signs, Qx=None, margin: float =
         G = (np.abs(g).reshape(m, 3)) * np.asarray(signs)[:, None]
         Ki, Kp, Kd = np.diag(G[:, 0]), np.diag(G[:, 1]), np.diag(G[:, 2])
         Kx = Kp @ C + Kd @ Cd  # u = Ki z - Kx x
-        A_cl = np.block([[A - B @ Kx, B @ Ki], [-C, np.zeros((m, m))]])
+        A_cl = np.block([[A - B @ Kx, B @ Ki], [-Ci, np.zeros((m, m))]])
         Kfull = np.hstack([-Kx, Ki])
         Q = np.zeros((n + m, n + m))
         Q[:n, :n] = C.T @ np.diag(q_y) @ C
@@ -212,11 +239,11 @@ def _servo_design(A, B, C, Cd, q_y, R, x0_gains, signs, Qx=None, margin: float =
     g0 = np.abs(np.asarray(x0_gains, float).ravel())
     best = None
     for scale in (1.0, 0.3, 3.0):
-        r = minimize(lambda lg: cost(np.exp(lg)), np.log(np.maximum(g0 * scale, 1e-9)), method="Nelder-Mead",
+        r = minimize(lambda lg: cost(np.exp(np.clip(lg, -30.0, 30.0))), np.log(np.maximum(g0 * scale, 1e-9)), method="Nelder-Mead",
                      options={"maxiter": 4000, "maxfev": 8000, "xatol": 1e-4, "fatol": 1e-8})
         if best is None or r.fun < best.fun:
             best = r
-    A_cl, _, _, G = closed(np.exp(best.x))
+    A_cl, _, _, G = closed(np.exp(np.clip(best.x, -30.0, 30.0)))
     return G, float(best.fun), np.linalg.eigvals(A_cl)
 
 
@@ -245,15 +272,17 @@ def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: flo
     veh = model.vehicle
     Ti = np.linalg.inv(T)
     li = [PAYLOAD_STATES.index(s) for s in LONG_PAYLOAD]
-    # --- longitudinal: x = [u_p w_p q_p theta_p q_pc theta_pc | h | F | delta_e],
-    #     inputs [F_cmd, delta_e_cmd] through the motor and brake lags
+    # --- longitudinal: x = [u_p w_p q_p theta_p q_pc theta_pc | h | F | delta_e | u_f],
+    #     inputs [F_cmd, delta_e_cmd] through the motor and brake lags; u_f: the speed loop's
+    #     low-passed u_c estimate (its P part), the integrator takes the estimate itself
     Al, Bl = Ap[np.ix_(li, li)], Bp[np.ix_(li, [0, 1])]
     xp0 = T @ tr.X[0:13]
     u0, w0, th0 = xp0[0], xp0[2], xp0[11]
     c_hd = np.zeros(6)
     c_hd[0], c_hd[1], c_hd[3] = math.sin(th0), -math.cos(th0), u0 * math.cos(th0) + w0 * math.sin(th0)
-    c_uc = Ti[0, li]  # u_c from the payload states
-    n = 9
+    c_uc = Ti[0, li]  # the canopy's u_c from the payload states
+    c_est = _speed_estimate_row(u0, w0) if w.measured_speed else c_uc
+    n = 10
     A = np.zeros((n, n))
     B = np.zeros((n, 2))
     A[0:6, 0:6] = Al
@@ -262,11 +291,16 @@ def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: flo
     A[6, 0:6] = c_hd
     A[7, 7] = -1.0 / w.motor_tau_s
     B[7, 0] = 1.0 / w.motor_tau_s
-    A[8, 8] = -1.0 / w.brake_tau_s
-    B[8, 1] = 1.0 / w.brake_tau_s
+    A[8, 8] = -1.0 / w.brake_sum_tau_s
+    B[8, 1] = 1.0 / w.brake_sum_tau_s
+    A[9, 0:6] = c_est / w.speed_filter_s
+    A[9, 9] = -1.0 / w.speed_filter_s
     C = np.zeros((2, n))
     C[0, 6] = 1.0
-    C[1, 0:6] = c_uc
+    C[1, 9] = 1.0
+    Ci = C.copy()
+    Ci[1, 9] = 0.0
+    Ci[1, 0:6] = c_est
     Cd = np.zeros((2, n))
     Cd[0, 0:6] = c_hd
     Cd[1, :] = 0.0  # no derivative term on speed (its derivative feeds straight through from the brakes)
@@ -278,7 +312,7 @@ def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: flo
     Qx[5, 5] = 1.0 / w.swing_rad ** 2
     # DC gain signs: thrust climbs, brake slows
     G_lon, J_lon, ev_lon = _servo_design(A, B, C, Cd, q_y, R, [[2.0, 20.0, 40.0], [0.02, 0.03, 0.0]],
-                                         [1.0, -1.0], Qx)
+                                         [1.0, -1.0], Qx, Ci=Ci)
     At, Bt, Ct, Cdt, Qt = lateral_design_model(Ap, Bp, w)
     # the heading loop: I-PD on the (low-passed) heading and yaw rate plus roll-rate and roll-angle
     # feedback, the five gains chosen for the largest degree of stability of the closed loop (the
@@ -299,7 +333,7 @@ def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: flo
     if abs(spd_kp) > cap:
         spd_kp = math.copysign(cap, spd_kp)
         ev_lon = _ipd_poles(A, B, C, Cd, np.array([[G_lon[0, 0], G_lon[0, 1], G_lon[0, 2]],
-                                                   [G_lon[1, 0], spd_kp, 0.0]]))
+                                                   [G_lon[1, 0], spd_kp, 0.0]]), Ci)
     info = {
         "trim": {k: float(v) for k, v in tr.summary().items()},
         "forward_speed_m_s": float(forward_speed_m_s),
@@ -309,6 +343,8 @@ def design_gains(vehicle=None, *, forward_speed_m_s: float = 8.0, alt_msl_m: flo
         "relative_yaw_mode": {"eigenvalue": [yaw_mode.real, yaw_mode.imag], "rad_s": abs(yaw_mode),
                               "zeta": -yaw_mode.real / abs(yaw_mode)},
         "lateral_margins": _lateral_margins(At0, w, G_hdg, notch),
+        "longitudinal_margins": _longitudinal_margins(A, B, C, Cd, Ci, np.array(
+            [[G_lon[0, 0], G_lon[0, 1], G_lon[0, 2]], [G_lon[1, 0], spd_kp, 0.0]])),
         "speed_kp_lq": float(G_lon[1, 1]),
         "hdg_rate_ff_linear": ff_lin,
         "hdg_rate_ff_turn_trims": ff_points,
@@ -337,6 +373,24 @@ def _with(w: Weights, **changes) -> Weights:
     return Weights(**d)
 
 
+def _speed_estimate_row(u_p: float, w_p: float) -> np.ndarray:
+    """The estimator's u_c (autopilot.ekf_kernel.outputs) linearised over the longitudinal payload
+    states [u_p w_p q_p theta_p q_pc theta_pc] at the trim's payload air velocity (u_p, w_p): the
+    airspeed |(u_p - q_p EK_ARM, w_p)| times the EK_UC fit.  It does not see the canopy's pitch
+    relative to the payload (q_pc, theta_pc), which the brake sum drives first: over the brake sum
+    at 1.1 Hz it is 1.8 times the canopy's u_c and ~30 deg ahead (closed-loop runs: 5.9 / 3.0 at
+    59 / 92 deg; this row with the model: 5.6 / 3.1 at 52 / 84 deg)."""
+    from autopilot.params import estimator_defaults
+
+    e = estimator_defaults()
+    V = math.hypot(u_p, w_p)
+    k0, k1, v0 = e["EK_UC_K0"], e["EK_UC_K1"], e["EK_UC_U0"]
+    duc = k0 + k1 * (V - v0) + k1 * V
+    row = np.zeros(6)
+    row[0], row[1], row[2] = duc * u_p / V, duc * w_p / V, -duc * e["EK_ARM"] * u_p / V
+    return row
+
+
 def _relative_yaw_mode(Ap) -> complex:
     """The eigenvalue (upper half plane) of the lateral payload-state model whose mode is most the
     payload's yaw relative to the canopy (largest share of r_pc in its unit-normalised payload-state
@@ -350,12 +404,12 @@ def _relative_yaw_mode(Ap) -> complex:
     return complex(ev[int(np.argmax(share))])
 
 
-def _ipd_poles(A, B, C, Cd, G) -> np.ndarray:
+def _ipd_poles(A, B, C, Cd, G, Ci=None) -> np.ndarray:
     """Closed-loop eigenvalues of the I-PD loops u_i = ki z_i - kp y_i - kd yd_i, z_i' = r_i - y_i
     (G: rows (ki, kp, kd), signed)."""
     m = B.shape[1]
     Kx = np.diag(G[:, 1]) @ C + np.diag(G[:, 2]) @ Cd
-    A_cl = np.block([[A - B @ Kx, B @ np.diag(G[:, 0])], [-C, np.zeros((m, m))]])
+    A_cl = np.block([[A - B @ Kx, B @ np.diag(G[:, 0])], [-(C if Ci is None else Ci), np.zeros((m, m))]])
     return np.linalg.eigvals(A_cl)
 
 
@@ -407,6 +461,13 @@ def _lateral_margins(At0, w: Weights, gains, notch_rad_s: float = 0.0) -> dict:
     c = (A_cl[7, :] - A_ol[7, :]) / b  # the (notched) command
     bv = np.zeros(n)
     bv[7] = b
+    return _margins(A_ol, c, bv)
+
+
+def _margins(A_ol, c, bv) -> dict:
+    """Phase and gain margins of the loop L(s) = -c (sI - A_ol)^-1 bv over 0.01-100 rad/s (see
+    :func:`_lateral_margins`)."""
+    n = A_ol.shape[0]
     wgrid = np.logspace(-2, 2, 4000)
     L = np.array([-c @ np.linalg.solve(1j * om * np.eye(n) - A_ol, bv) for om in wgrid])
     mag, ph = np.abs(L), np.unwrap(np.angle(L))
@@ -423,6 +484,25 @@ def _lateral_margins(At0, w: Weights, gains, notch_rad_s: float = 0.0) -> dict:
             gm = abs(20.0 * math.log10(mag[k]))
             if out["gain_margin_db"] is None or gm < out["gain_margin_db"]:
                 out["gain_margin_db"], out["phase_crossover_rad_s"] = gm, float(wgrid[k])
+    return out
+
+
+def _longitudinal_margins(A, B, C, Cd, Ci, G) -> dict:
+    """Margins of the altitude loop broken at the thrust command and of the speed loop broken at
+    the brake-sum command (the other loop closed): the I-PD loops u_i = ki z_i - kp y_i - kd yd_i
+    (G rows (ki, kp, kd), signed) on the design plant, each actuator's lag state fed by B."""
+    n, m = B.shape
+    Kx = np.diag(G[:, 1]) @ C + np.diag(G[:, 2]) @ Cd
+    Ki = np.diag(G[:, 0])
+    out = {}
+    for j, name in enumerate(("altitude", "speed")):
+        keep = np.ones(m)
+        keep[j] = 0.0  # loop j open: its command is the loop's output, not fed to the plant
+        Bk = B * keep
+        A_ol = np.block([[A - Bk @ Kx, Bk @ Ki], [-Ci, np.zeros((m, m))]])
+        c = np.hstack([-Kx[j], Ki[j]])
+        bv = np.hstack([B[:, j], np.zeros(m)])
+        out[name] = _margins(A_ol, c, bv)
     return out
 
 

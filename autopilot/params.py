@@ -45,12 +45,12 @@ ESTIMATOR_DEFS: list[ParamDef] = [
 #: controller parameters; the defaults are the output of `ppg-sitl gains` for the default vehicle
 #: (u_c = 8 m/s, 0 m MSL; tests/test_gains.py checks that the design still gives them)
 CONTROL_DEFS: list[ParamDef] = [
-    ParamDef("AP_ALT_KI", 5.43494, 0.0, 1000.0, "altitude I-PD: integral gain", "N/(m s)"),
-    ParamDef("AP_ALT_KP", 41.4533, 0.0, 10000.0, "altitude I-PD: gain on altitude", "N/m"),
-    ParamDef("AP_ALT_KD", 86.6115, 0.0, 10000.0, "altitude I-PD: gain on climb rate", "N s/m"),
+    ParamDef("AP_ALT_KI", 4.28955, 0.0, 1000.0, "altitude I-PD: integral gain", "N/(m s)"),
+    ParamDef("AP_ALT_KP", 45.0966, 0.0, 10000.0, "altitude I-PD: gain on altitude", "N/m"),
+    ParamDef("AP_ALT_KD", 144.708, 0.0, 10000.0, "altitude I-PD: gain on climb rate", "N s/m"),
     ParamDef("AP_THR_FF", 200.371, 0.0, 2000.0, "thrust feed-forward (level-flight trim)", "N"),
-    ParamDef("AP_SPD_KI", -0.302758, -10.0, 10.0, "speed I-PD: integral gain (brake sum per m/s s)", "s/m"),
-    ParamDef("AP_SPD_KP", -0.221946, -10.0, 10.0, "speed I-PD: gain on u_c (brake sum per m/s)", "s/m"),
+    ParamDef("AP_SPD_KI", -0.0141566, -10.0, 10.0, "speed I-PD: integral gain (brake sum per m/s s)", "s/m"),
+    ParamDef("AP_SPD_KP", 0.0, -10.0, 10.0, "speed I-PD: gain on u_c (brake sum per m/s)", "s/m"),
     ParamDef("AP_SPD_KD", 0.0, -10.0, 10.0, "speed I-PD: gain on du_c/dt", "s^2/m"),
     ParamDef("AP_BRK_FF", 0.0133167, 0.0, 2.0, "brake-sum feed-forward (trim delta_L + delta_R)"),
     ParamDef("AP_HDG_KI", 0.103947, -10.0, 10.0, "heading I-PD: integral gain (brake difference per rad s)",

@@ -284,6 +284,10 @@ def cmd_gains(args) -> int:
     print(f"  relative-yaw mode {ym['rad_s']:.3f} rad/s, zeta {ym['zeta']:.3f} (notched); heading loop at the "
           f"brake command: phase margin {pm if pm is None else round(pm, 1)} deg at {lm['gain_crossover_rad_s'] or 0:.3g}"
           f" rad/s, gain margin {'none' if gm is None else f'{gm:.1f} dB'}")
+    for name, m in info.get("longitudinal_margins", {}).items():
+        pm, gm = m["phase_margin_deg"], m["gain_margin_db"]
+        print(f"  {name} loop at its command: phase margin {pm if pm is None else round(pm, 1)} deg at "
+              f"{m['gain_crossover_rad_s'] or 0:.3g} rad/s, gain margin {'none' if gm is None else f'{gm:.1f} dB'}")
     return 0
 
 

@@ -89,6 +89,14 @@ def test_design_reproduces_the_default_parameters(model):
     pair = max(g.info["poles_lateral"], key=lambda c: -abs(c - complex(*ym["eigenvalue"])))
     assert pair.real <= ym["eigenvalue"][0] + 1e-9
     assert g.thrust_ff_N == pytest.approx(200.4, abs=0.1)
+    # the speed loop is designed on what it flies: the controller's u_c low-pass and the estimator's
+    # u_c; it has margins and no fast lightly damped mode (was 6.5 rad/s, unstable: the 1.07 Hz ring)
+    from autopilot.control import SPD_U_TAU_S
+    assert g.info["weights"]["speed_filter_s"] == SPD_U_TAU_S and g.info["weights"]["measured_speed"]
+    sm = g.info["longitudinal_margins"]["speed"]
+    assert sm["phase_margin_deg"] >= 45.0 and sm["gain_margin_db"] is None
+    assert g.info["longitudinal_margins"]["altitude"]["phase_margin_deg"] > 5.0
+    assert all(-c.real > 0.3 * abs(c) for c in g.info["poles_longitudinal"] if abs(c.imag) > 3.0)
 
 
 @pytest.mark.slow
