@@ -79,10 +79,13 @@ def tlog_coverage(model, n: int, speed: float = 4.0, from_deg: float = 60.0) -> 
         zs += z
         wn, we = (dg.parameters[p]["value"] for p in truth)
         bias = ""
-        if "gyro_bias_x" in dg.parameters:
-            b = [(dg.parameters[p]["value"] - v) / dg.parameters[p]["sigma"] for p, v in drawn.items()]
+        fit = dg.parameters if "gyro_bias_x" in dg.parameters else next(
+            (c["parameters"] for st in dg.stage2[:1] for c in st if c.get("name") == "wind+imu_bias"), None)
+        if fit is not None:  # (named, or its fit on top of the wind)
+            b = [(fit[p]["value"] - v) / fit[p]["sigma"] for p, v in drawn.items()]
             zb += b
-            bias = "; imu_bias error/sigma " + " ".join(f"{x:+.1f}" for x in b)
+            bias = (f"; imu_bias{'' if fit is dg.parameters else ' (not named)'} error/sigma "
+                    + " ".join(f"{x:+.1f}" for x in b))
         print(f"  tlog seed {seed}: {'+'.join(dg.causes) or dg.cause}  {math.hypot(wn, we):.3f} m/s from "
               f"{math.degrees(math.atan2(-we, -wn)) % 360.0:.1f} deg; error/sigma n {z[0]:+.2f} e {z[1]:+.2f}"
               f"{bias}", flush=True)
@@ -93,8 +96,8 @@ def tlog_coverage(model, n: int, speed: float = 4.0, from_deg: float = 60.0) -> 
               f"3 sigma {np.mean(z <= 3):.2f} (0.997)")
     if zb:
         z = np.abs(zb)
-        print(f"tlog imu_bias coverage over {len(z) // 6} logs naming it ({len(z)} components, the drawn "
-              f"turn-on biases): within 1 sigma {np.mean(z <= 1):.2f}, 2 sigma {np.mean(z <= 2):.2f}, "
+        print(f"tlog imu_bias coverage over {len(z) // 6} logs ({len(z)} components, the fit on top of "
+              f"the wind against the drawn turn-on biases): within 1 sigma {np.mean(z <= 1):.2f}, 2 sigma {np.mean(z <= 2):.2f}, "
               f"3 sigma {np.mean(z <= 3):.2f}")
 
 

@@ -70,9 +70,6 @@ class Candidate:
     unresolved: dict = field(default_factory=dict)
     #: effects seen through a mode the log's inputs do not pass (effect -> (Hz, fidelity))
     unresolved_modes: dict = field(default_factory=dict)
-    #: some parameter change lies below the input floor or acts through a mode beyond what the
-    #: log's inputs pass (not named, and not in the way of a candidate that is: _unresolvable)
-    beyond_log: bool = False
 
     def summary(self) -> dict:
         return {"name": self.name, "score": float(self.score),
@@ -500,7 +497,7 @@ def _judge(data: _Data, model, effs, problems, ref_ch: dict, k_ln: float, new_k:
         # log's input samples is not resolved (the commands between the samples are not in the
         # log; rebuilt between 4 Hz servo reports, nominal flights fitted brake lags of 0.06-0.09
         # s that 50 Hz reports of the same flights put at 0): it is not significant
-        unresolved_modes, beyond = {}, False
+        unresolved_modes = {}
         floor = data.log.input_floor_s()
         lag = np.array([q in fx.LAG_PARAMS for q in e.params]) & (np.abs(p.x - nom) < floor)
         unresolved = {q: (float(p.x[j]), float(sg[j])) for j, q in enumerate(e.params)
@@ -514,7 +511,6 @@ def _judge(data: _Data, model, effs, problems, ref_ch: dict, k_ln: float, new_k:
                 f_hz, fid = _mode_fidelity(data, model, fe, xe)
                 if fid < MODE_FIDELITY:
                     sl = slice(off, off + len(xe))
-                    beyond = True
                     if np.max(z[sl]) > SIG_MIN:
                         unresolved_modes[fe.name] = (f_hz, fid)
                     z[sl] = 0.0
@@ -530,17 +526,11 @@ def _judge(data: _Data, model, effs, problems, ref_ch: dict, k_ln: float, new_k:
         if unresolved and c.score > SCORE_MIN:
             c.unresolved = unresolved
             c.note = (c.note + "; " if c.note else "") + _floor_note(data.log, unresolved)
-        c.beyond_log = bool(beyond or (lag.any() and data.log.input_interval_s > data.log.dt))
         if unresolved_modes and c.score > SCORE_MIN:
             c.unresolved_modes = unresolved_modes
             c.note = (c.note + "; " if c.note else "") + _mode_note(data.log, unresolved_modes)
         cands.append(c)
     return cands, res_by
-
-
-def _unresolvable(c: Candidate) -> bool:
-    """Not strong only because the log cannot resolve it (input floor, mode fidelity)."""
-    return not c.strong and bool(c.unresolved or c.unresolved_modes or c.beyond_log)
 
 
 #: effects whose parameters are judged against the input fidelity at their mode (relative_roll
@@ -662,7 +652,6 @@ def _combine(data: _Data, model, effs, problems, best: Candidate, best_effect, b
         c2, _ = _judge(data, model, tries, probs, ref_ch, k_ln)
         c2.sort(key=lambda c: -c.score)
         summaries.append([{**c.summary(), "on_top_of": "+".join(e.name for e in chosen)} for c in c2])
-        c2 = [c for c in c2 if not _unresolvable(c)]
         top = c2[0] if c2 and c2[0].strong else None
         if top is None:
             break
@@ -846,10 +835,11 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
     cands, res_by = _judge(data, model, effs, problems, J0_ch, k_ln)
     cands.sort(key=lambda c: -c.score)
     cause, separating, twin_names, combo = "none", "", [], None
-    # a candidate the log cannot resolve (its lags below the input floor, its mode beyond what the
-    # inputs pass) neither is named nor stands in the way of one that is
-    ranked = [c for c in cands if not _unresolvable(c)]
-    best = ranked[0] if ranked and ranked[0].strong else None
+    # (a candidate the log cannot resolve -- its lags below the input floor, its mode beyond what
+    # the inputs pass -- is not named, and still stands in the way of one ranked below it: setting
+    # it aside named mass_error's inertia scale, which acts through the same relative-yaw mode, on
+    # two nominal bias-off run tlogs, seeds 1 and 3)
+    best = cands[0] if cands and cands[0].strong else None
     if cands and not cands[0].strong and cands[0].score > SCORE_MIN:
         c = cands[0]
         why = [w for w, bad in (("no parameter is significant" + (" (its lags are below the log's input "
@@ -865,7 +855,7 @@ def diagnose(model, log: Log, effects: list[str] | None = None, window_s: float 
             notes.append(_mode_note(log, c.unresolved_modes))
     if best is not None:
         # as good: the held-out cost difference is not significant (BIC scale, autocorrelation-corrected)
-        twins = [c for c in ranked if c is not best and c.score > SCORE_MIN
+        twins = [c for c in cands if c is not best and c.score > SCORE_MIN
                  and (c.J_held - best.J_held) / max(c.inflation, best.inflation)
                  < SCORE_MIN + k_ln * (len(c.x) + len(best.x))]
         combo = None
