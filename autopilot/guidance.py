@@ -51,6 +51,7 @@ LOITER_LAG_S = 0.5  #: s: the heading loop's lag behind a steadily turning refer
 LOITER_KI = 0.05  #: 1/s: the radial-error integral builds up in ~20 s
 AIRSPEED_TAU_S = 5.0  #: s: low-pass of the airspeed in the loiter's feed-forward
 LOITER_CAPTURE_S = 2.5  #: s: the turn onto a circle begins this long before the tangent point
+CAPTURE_ALIGN_RAD = math.radians(20.0)  #: the capture line is fixed once the heading is this near it
 
 
 @dataclass
@@ -131,6 +132,7 @@ class Guidance:
         self._capture_fixed = True  #: capture along a fixed line (False after being blown off)
 
     _t_prev = None
+    _yaw = 0.0  #: the heading at this update (the loiter's capture line is fixed once along it)
 
     def reset_land(self) -> None:
         self.land_phase = ""
@@ -233,8 +235,20 @@ class Guidance:
         reach = max(vg, 1.0) * LOITER_CAPTURE_S
         if not self._loiter_on:
             line = self._capture_line
-            if line is None and self._capture_fixed:
-                line = self._capture_line = self._tangent_line(pos, c, r, direction)
+            if line is None and self._capture_fixed and d > r:
+                # the line is fixed once the vehicle heads along it (its heading within
+                # CAPTURE_ALIGN_RAD of the one that makes good the tangent line from here, in the
+                # wind it knows): fixed at once, a capture begun across it (a 90 deg heading step
+                # into GUIDED) turned onto it with an L1 overshoot and swung about it for 30 s
+                # (paper_fig9: heading 6 deg off after 30 s, was 0.4)
+                want = tangent + direction * math.acos(min(1.0, r / d))
+                if va is not None:
+                    want, _ = course_to_heading(want, va, wind[0], wind[1], self.p.wind_min_gs_m_s)
+                    now = self._yaw
+                else:
+                    now = math.atan2(vel[1], vel[0])
+                if abs(wrap_pi(now - want)) < CAPTURE_ALIGN_RAD:
+                    line = self._capture_line = self._tangent_line(pos, c, r, direction)
             if lead <= reach or (line is not None and self._line_left(pos, line) <= reach):
                 self._loiter_on, self._capture_line = True, None
         elif err > l1:
@@ -297,6 +311,7 @@ class Guidance:
             self.dt_s = t - self._t_prev  # the interval between updates, from the estimate's clock
         self._t_prev = t
         flying = nav.airspeed_m_s > MIN_FLYING_AIRSPEED
+        self._yaw = float(nav.yaw)
         va = nav.airspeed_m_s if flying else self.p.cruise_speed_m_s
         wn, we = float(nav.wind_ned_m_s[0]), float(nav.wind_ned_m_s[1])
         vn, ve, vg = self._ground_vel(nav, va)
