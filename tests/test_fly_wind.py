@@ -16,12 +16,12 @@ Bounds and why:
   the L1 law steers at a point L1 = T zeta V_g / pi ahead (T 30 s, zeta 0.75); a gust or the turn
   onto a leg puts the vehicle off the line by a fraction of L1 and it comes back over ~L1. With
   4 m/s of wind behind 8.4 m/s of airspeed L1 is 89 m, across it 53 m (V_g = 7.4 m/s). Measured
-  (legs 1-3; seed 1, seed 2, steady wind): 4.9/7.8/19.1, 10.9/29.7/61.9, 4.9/7.9/32.2 m; RMS
-  33.3, 34.1, 32.4 m (the leg out of the loiter to the landing: 80, 45, 62 m: the tangent approach
+  (legs 1-3; seed 1, seed 2, steady wind): 4.8/6.4/14.8, 12.2/41.9/66.5, 4.9/7.9/18.8 m; RMS
+  26.2, 36.5, 29.8 m (the leg out of the loiter to the landing: 64, 33, 59 m: the tangent approach
   to the 80 m descent circle runs up to a radius beside the line; the leg to the loiter is the
   capture line to its tangent point, up to ~37 m beside the leg's line where the count ends).
   Seed 2's leg into the wind to the loiter (V_g ~4 m/s) meets a ~5 m/s cross gust: 119 m off
-  when the capture aimed at the tangent point from wherever the vehicle was, 61.9 m since it
+  when the capture aimed at the tangent point from wherever the vehicle was, 66.5 m since it
   holds its capture line as a track.  A vehicle that does not crab drifts 4 m/s off a crosswind
   leg: 160 m in the 40 s of a 300 m leg.  (Before the heading integrator worked while the set point moves slowly, seed 1
   flew 65/37/64 m and the leg to the landing 255 m: 30-60 deg off its set heading for tens of s.)
@@ -44,8 +44,8 @@ Bounds and why:
   to run, AUTO reaching the vehicle at a different simulated time); the mean and every point
   within 10 % (the interop tests' target) reported as xfail with the figures: in 4 m/s, half
   the airspeed, the ground speed goes from 4.4 to 12.4 m/s round the circle; measured (report,
-  20 s after arrival) 55.9-64.7 m in the steady wind (7.8 %), in turbulence seed 1 43.1-86.0 m
-  (mean 61.8), seed 2 42.4-97.4 m (before the loiter's feed-forward was cut by the course's
+  20 s after arrival) 55.2-64.0 m in the steady wind (8.1 %), in turbulence seed 1 48.6-83.4 m
+  (mean 60.9), seed 2 47.4-78.6 m (before the loiter's feed-forward was cut by the course's
   alignment with the tangent, seed 2 spun out to 260 m: docs/guidance.md says why, and why
   moderate turbulence is beyond 10 % for this guidance and heading loop);
 * the touchdown reported (STATUSTEXT "Landed D m from the target", MAV_LANDED_STATE_ON_GROUND)
