@@ -20,7 +20,7 @@ after 25 s within 10 % of the radius; measured calm seeds 1, 2: 58.5-60.8 / 58.2
 integrator); 4 m/s of steady wind: 55.5-63.9 / 55.6-66.9 m (7.5 / 11.5 %; seeds 1-6 over two
 turns 7.5-9.4 % before the capture line's alignment rule; checked within 15 %, was 20 % at
 55.5-69.5 / 56.2-66.9 m before the notched heading design: the downwind half turns at ~17 deg/s and the heading loop still runs ~10 deg
-ahead of it there); 4 m/s + moderate turbulence: 23-45 % (not checked: the wind the guidance
+ahead of it there); 4 m/s + moderate turbulence: 29-38 % (not checked: the wind the guidance
 does not know, ~2 m/s RMS, times the vector field's 7.2 s, see docs/guidance.md).
 """
 
