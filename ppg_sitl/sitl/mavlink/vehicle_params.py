@@ -106,7 +106,8 @@ def build_param_defs(p) -> list[ParamDef]:
                                         ("gyro_bias", "GYR", 0.5, "rad/s", "gyro")):
         for k, axis in enumerate("XYZ"):
             add(f"SIM_{name}_BIAS_{axis}", float(getattr(sens, attr, [0.0] * 3)[k]), -lim, lim,
-                f"{what} bias, payload {axis} (default: the seed's turn-on draw)",
+                f"{what} bias, payload {axis} (default: the seed's turn-on draw, logged in the truth CSV; "
+                "all six SIM_*_BIAS_* 0: no bias)",
                 lambda x, a=attr, k=k: set_bias(a, k, x), unit)
     flag("SIM_GPS_DISABLE", "1: the GPS gives no fix", lambda b: _set_if_present(sens, "gps_enabled", not b))
     add("SIM_GPS_FIX", s.gps_fix_type, 0, 6, "GPS fix type reported (3 = 3D)",
