@@ -398,21 +398,10 @@ class LineTwist(_Base):
 
         P = model.P.copy()
         P[pk.K_YAW], P[pk.C_YAW] = float(x[0]), float(x[1])
-        X0, u = np.asarray(X[:16], float).copy(), np.asarray(u, float)
-        keep = [i for i in range(d8.N_STATE) if i not in (d8.IPSI, d8.IN, d8.IE, d8.ID)]
-        A = np.empty((len(keep), len(keep)))
-        for j, s in enumerate(keep):
-            h = 1e-6 * max(1.0, abs(X0[s]))
-            Xp, Xm = X0.copy(), X0.copy()
-            Xp[s] += h
-            Xm[s] -= h
-            A[:, j] = (d8.derivatives(Xp, u, env, P, model.extra)[keep]
-                       - d8.derivatives(Xm, u, env, P, model.extra)[keep]) / (2.0 * h)
-        lam, V = np.linalg.eig(A)
-        V = np.abs(V) / np.linalg.norm(V, axis=0)
-        share = V[keep.index(d8.IPSPC)] + V[keep.index(d8.IRPC)] / np.maximum(np.abs(lam), 1e-9)
-        share = np.where(np.abs(lam.imag) > 0.0, share, 0.0)
-        return float(abs(lam[int(np.argmax(share))].imag) / (2.0 * math.pi))
+        u = np.asarray(u, float)
+        return _joint_mode_hz(lambda Xs: d8.derivatives(Xs, u, env, P, model.extra),
+                              np.asarray(X[:16], float).copy(), (d8.IPSI, d8.IN, d8.IE, d8.ID),
+                              d8.IPSPC, d8.IRPC)
 
 
 class ApparentMassScale(_Base):
@@ -496,22 +485,32 @@ class RelativeRoll(_Base):
             tr = trim_glide(model, alt_msl_m=1000.0)
             X, u, env = tr.X, tr.u, model.env(1000.0)
         P9 = d9.pack9(model.P, float(k_roll), float(c_roll))
-        X0 = d9.state9(np.asarray(X[:16], float))
         u = np.asarray(u, float)
-        keep = [i for i in range(d9.N_STATE9) if i not in (12, 13, 14, 15)]  # (yaw, position: neutral)
-        A = np.empty((len(keep), len(keep)))
-        for j, s in enumerate(keep):
-            h = 1e-6 * max(1.0, abs(X0[s]))
-            Xp, Xm = X0.copy(), X0.copy()
-            Xp[s] += h
-            Xm[s] -= h
-            A[:, j] = (d9.derivatives9(Xp, u, env, P9, model.extra)[keep]
-                       - d9.derivatives9(Xm, u, env, P9, model.extra)[keep]) / (2.0 * h)
-        lam, V = np.linalg.eig(A)
-        V = np.abs(V) / np.linalg.norm(V, axis=0)
-        share = V[keep.index(d9.IPHPC)] + V[keep.index(d9.IPPC)] / np.maximum(np.abs(lam), 1e-9)
-        share = np.where(np.abs(lam.imag) > 0.0, share, 0.0)
-        return float(abs(lam[int(np.argmax(share))].imag) / (2.0 * math.pi))
+        return _joint_mode_hz(lambda Xs: d9.derivatives9(Xs, u, env, P9, model.extra),
+                              d9.state9(np.asarray(X[:16], float)), (12, 13, 14, 15),  # yaw, position
+                              d9.IPHPC, d9.IPPC)
+
+
+def _joint_mode_hz(derivatives, X0, neutral, angle: int, rate: int) -> float:
+    """Damped frequency (Hz) of a joint's mode: of the eigenvalues of d(derivatives)/dX at ``X0``
+    (central differences, steps 1e-6 max(1, |x|); the ``neutral`` states, heading and position,
+    left out), the oscillatory one whose eigenvector is mostly the joint's ``angle`` and ``rate``
+    (the rate divided by |lambda|, so that both weigh as angles)."""
+    from ppg_sitl.analysis.linear import central_jacobian
+
+    keep = [i for i in range(len(X0)) if i not in neutral]
+
+    def reduced(xk):
+        Xs = X0.copy()
+        Xs[keep] = xk
+        return derivatives(Xs)[keep]
+
+    A = central_jacobian(reduced, X0[keep], [1e-6 * max(1.0, abs(X0[s])) for s in keep])
+    lam, V = np.linalg.eig(A)
+    V = np.abs(V) / np.linalg.norm(V, axis=0)
+    share = V[keep.index(angle)] + V[keep.index(rate)] / np.maximum(np.abs(lam), 1e-9)
+    share = np.where(np.abs(lam.imag) > 0.0, share, 0.0)
+    return float(abs(lam[int(np.argmax(share))].imag) / (2.0 * math.pi))
 
 
 LIBRARY: dict[str, Effect] = {e.name: e for e in (
