@@ -4,18 +4,20 @@ the estimator in the loop (the controller sees only NavState).
 Targets (issue 8): from the steady glide, hold the altitude, u_c = 8 m/s and turn 90 deg:
 undershoot <= 2.4 m; final thrust within 5 % of `trim --forward-speed 8` at that altitude;
 heading within 2 deg and u_c within 0.2 m/s after 30 s (the largest error from the 30 s point to
-the end of the 45 s run).  Measured (seeds 1, 2): heading within 0.71 / 0.28 deg, u_c within
-0.114 / 0.117 m/s, undershoot 1.58 / 1.62 m, thrust within 0.5 % of the trim.  With 3 m/s of steady wind the
+the end of the 45 s run).  Measured (seeds 1, 2, at 1ef3177): heading within 0.46 / 0.18 deg, u_c
+within 0.088 / 0.094 m/s, undershoot 2.00 / 2.00 m, thrust -1.7 / -0.4 % of the trim (201.5 /
+204.0 N against 204.9 N; before the notched heading loop and the redesigned speed loop: 0.71 /
+0.28 deg, 0.114 / 0.117 m/s, 1.58 / 1.62 m, within 0.5 %).  With 3 m/s of steady wind the
 run is the same to the last digit (the loops fly through the air: heading, air-relative u_c,
 barometric altitude; the vehicle starts in the air mass).  With 3 m/s + moderate turbulence the
 bounds are reported and checked with a margin (below).
 
-Heading step: the 90 deg turn runs ~5 deg past the new heading and is within 2 deg after 23 s
-(7.5 deg before the notched heading design; 22.8 deg with the linear model's turn-rate
-feed-forward, AP_HDG_RFF 0.98; now 0.86 from the steady-turn trims).
+Heading step: the 90 deg turn runs 4.6 deg past the new heading and is within 2 deg after 22.9 s
+(seed 1; seed 2 4.5 deg, 23.5 s; 7.5 deg before the notched heading design; 22.8 deg with the
+linear model's turn-rate feed-forward, AP_HDG_RFF 0.98; now 0.86 from the steady-turn trims).
 
 Loiter (fly_loiter_scenario: the interop tests' mission, 60 m circle): every point of the turn
-after 25 s within 10 % of the radius; measured calm seeds 1, 2: 58.5-60.8 / 58.2-61.4 m (was
+after 25 s within 10 % of the radius; measured calm seeds 1, 2: 58.8-60.9 / 58.5-61.4 m at 1ef3177 (was
 49.7-66.2 m before the tangent capture, the smoothed feed-forward and the turn-trimming heading
 integrator); 4 m/s of steady wind: 55.5-63.9 / 55.6-66.9 m (7.5 / 11.5 %; seeds 1-6 over two
 turns 7.5-9.4 % before the capture line's alignment rule; checked within 15 %, was 20 % at
@@ -121,10 +123,13 @@ def test_paper_scenario_steady_wind():
 @pytest.mark.parametrize("seed", [3, 5, 7])
 def test_paper_scenario_wind_and_turbulence_bounds(seed):
     # 3 m/s + moderate turbulence (sigma_w 1.54 m/s, MIL-F-8785C, vertical scale = height).  Measured
-    # after 30 s (seeds 3 / 5 / 7): heading max 13.5 / 6.9 / 8.1 deg, RMS 6.3 / 3.7 / 3.4 deg; u_c max
-    # 1.15 / 0.54 / 0.37 m/s, RMS 0.39 / 0.27 / 0.13 m/s.  The gusts move the canopy faster than brakes
-    # at 0.3 s can follow; seed 3 brings a downdraft the motor cannot out-climb (-2.5 m/s over 20 s,
-    # full throttle, ~48 m lost; u_c is then traded for climb).  Bounds: 1.5x the worst seed.
+    # after 30 s (seeds 3 / 5 / 7, at 1ef3177): heading max 13.7 / 7.3 / 6.9 deg, RMS 6.4 / 3.5 /
+    # 2.8 deg; u_c max 1.01 / 0.76 / 0.85 m/s, RMS 0.49 / 0.42 / 0.35 m/s (the old gains: 13.5 /
+    # 6.9 / 8.1, 6.3 / 3.7 / 3.4 deg; 1.15 / 0.54 / 0.37, 0.39 / 0.27 / 0.13 m/s).  The gusts move
+    # the canopy faster than brakes at 0.3 s can follow; seed 3 brings a downdraft the motor cannot
+    # out-climb (-2.5 m/s over 20 s, full throttle, ~49 m lost; u_c is then traded for climb).
+    # Bounds: 1.5x the worst seed of the old gains (1.46x / 1.48x / 1.68x / 1.22x the worst seed
+    # now).
     m, rows = fly_paper_scenario(wind_m_s=3.0, turbulence=MODERATE_SIGMA_W, seed=seed)
     print(m)  # the error bounds in wind (reported)
     assert m["status"] == "flying"

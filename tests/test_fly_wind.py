@@ -51,8 +51,9 @@ Bounds and why:
 * the touchdown reported (STATUSTEXT "Landed D m from the target", MAV_LANDED_STATE_ON_GROUND)
   within ``TOUCHDOWN_M`` = 90 m of the point: the motor is cut LAND_APP_ALT 30 m up, ~16 s of
   glide at ~1.9 m/s sink, in which moderate turbulence (sigma_u ~1.9 m/s at 150 m, correlated
-  over ~35 s) moves the air ~30 m (1 sigma) per axis, ~90 m at 3 sigma radially; measured 3.5 m
-  in the steady wind, 35, 45 and 60 m in turbulence.
+  over ~35 s) moves the air ~30 m (1 sigma) per axis, ~90 m at 3 sigma radially; measured 2.1 m
+  in the steady wind, 3.6, 80.6 and 81.5 m in turbulence, seeds 1-3, at 1ef3177 (was 3.5 m and
+  35, 45, 60 m).
 """
 
 from __future__ import annotations
