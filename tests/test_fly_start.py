@@ -3,11 +3,11 @@ estimator converges (~10 s) and must not glide down meanwhile (issue 8: a start 
 
 ``fly missions/box.plan`` sends AUTO at once, as a ground station user would; the autopilot holds
 level at trim (the unconverged estimate's altitude and yaw) and starts the mission when the
-estimate converges.  Measured (true altitude from HIL_STATE_QUATERNION, seeds 0-2): 3.0 m lost
-in the first 20 s, 0.6-0.8 m below the start at 20 s; gliding with motor and brakes off as
-before, 21.9 m lost.  Bound: ``LOST_MAX_M`` = 8 m, a third of the glide's loss (the transient of
-engaging the loops from the glide: the paper step's undershoot is 1.4-1.8 m from a settled
-glide, this one starts in the first second).
+estimate converges.  Measured (true altitude from HIL_STATE_QUATERNION, seeds 0-2, at 1ef3177): 2.85-2.87 m lost
+in the first 20 s, 0.1-0.3 m below the start at 20 s (was 3.0 m and 0.6-0.8 m); gliding with
+motor and brakes off as before, 21.9 m lost.  Bound: ``LOST_MAX_M`` = 8 m, a third of the glide's
+loss (the transient of engaging the loops from the glide: the paper step's undershoot is 2.0 m
+from a settled glide, this one starts in the first second).
 """
 
 from __future__ import annotations
