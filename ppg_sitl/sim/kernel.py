@@ -3,9 +3,7 @@
 :func:`physics_step` does, in one crossing into compiled code, what the
 simulation step needs besides sampling a non-steady wind field: the air
 density at the canopy, the actuators (:func:`~ppg_sitl.sim.actuators.actuators_step`),
-the RK4 step, the model-domain check and the ground check; :func:`physics_steps` does
-several of them in one crossing (between two events of the vehicle loop, with the inputs and a
-steady wind held).
+the RK4 step, the model-domain check and the ground check.
 :func:`truth_vector` evaluates the whole :class:`~ppg_sitl.sim.truth.Truth` into
 one flat array (layout ``T_*`` below) that the simulation slices into the
 record's arrays.
@@ -123,21 +121,6 @@ def physics_step(X, u, env, P, extra, act_s, act_p, k):
         k[K_VP + 2] = v_p[2]
         return STEP_LANDED
     return STEP_FLYING
-
-
-@njit(cache=True)
-def physics_steps(n, X, u, env, P, extra, act_s, act_p, k):
-    """Up to ``n`` :func:`physics_step` calls in one crossing into compiled code, with the inputs
-    and the wind held (a steady field), stopping at the first that does not return STEP_FLYING.
-
-    Returns (code, done): that step's code (STEP_FLYING after all ``n``) and the number of steps
-    done -- the stopping one counted (its time passed, as in a single step) unless it is
-    STEP_BAD_POWER (nothing changed)."""
-    for i in range(n):
-        code = physics_step(X, u, env, P, extra, act_s, act_p, k)
-        if code != STEP_FLYING:
-            return code, (i if code == STEP_BAD_POWER else i + 1)
-    return STEP_FLYING, n
 
 
 @njit(cache=True)

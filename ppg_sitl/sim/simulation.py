@@ -15,10 +15,7 @@ vector.  Each step:
 Steps 2-4 (and the air density) run in one compiled call,
 :func:`~ppg_sitl.sim.kernel.physics_step`; a steady wind field is sampled
 once and then only checked for changes, a non-steady one (turbulence, gusts)
-is sampled in Python every step.  A caller that holds the commands for a few steps (the
-vehicle loop between its events) defers them (:meth:`Simulation.defer_step`) and the steps run
-together, in steady wind in one compiled call (:func:`~ppg_sitl.sim.kernel.physics_steps`), at
-the next :meth:`Simulation.sync` or read of the state.  :meth:`Simulation.truth` is one compiled
+is sampled in Python every step.  :meth:`Simulation.truth` is one compiled
 call, :func:`~ppg_sitl.sim.kernel.truth_vector`, sliced into the record.
 
 A vehicle overlay's ``extensions`` (``ppg-sitl diagnose`` writes them) are flown here as in
@@ -84,7 +81,6 @@ from ppg_sitl.sim.kernel import (
     T_VEL,
     T_WIND,
     physics_step,
-    physics_steps,
     truth_vector,
 )
 from ppg_sitl.sim.sensors import SensorSuite
@@ -177,7 +173,6 @@ class Simulation:
         self._u_ground = np.zeros(3)
         self.t = 0.0
         self.steps = 0
-        self.pending = 0  #: steps deferred (:meth:`defer_step`: this plus one), not yet done
         self.reset(start_agl_m)
         self._load_kernels()
 
@@ -188,7 +183,6 @@ class Simulation:
         P, extra = self.P, self.model.extra
         env = self.env.copy()
         physics_step(self.X.copy(), self.u.copy(), env, P, extra, act.state.copy(), act.pvec, self._k.copy())
-        physics_steps(0, self.X, self.u, env, P, extra, act.state, act.pvec, self._k)  # (0: no step)
         actuators_step(act.state.copy(), act.pvec, self.dt, 0.0, env.item(0), self._u_ground.copy())
         truth_vector(self.X, self.u, self.env, P, extra, self._k, True)
 
@@ -232,8 +226,6 @@ class Simulation:
     # --- stepping ------------------------------------------------------------
     def step(self) -> None:
         """Advance one physics step with the present actuator commands."""
-        if self.pending:
-            self.sync()
         if self.status != "flying":
             act = self.actuators
             if not actuators_step(act.state, act.pvec, self.dt, 0.0, self.env.item(0), self._u_ground):
@@ -259,58 +251,6 @@ class Simulation:
                 self.status = "failed"
                 self.status_text = _DOMAIN_TEXT[code](self._k.item(K_VALUE))
 
-    def defer_step(self) -> None:
-        """Count one physics step to do later, at the next :meth:`sync` (or :meth:`truth`,
-        :meth:`step`, :attr:`state`): several steps then run in one compiled call.  The caller
-        holds the actuator commands and the wind until then (the vehicle loop between its events:
-        :mod:`ppg_sitl.sitl.vehicle_step`); what they do is the same as that many :meth:`step`."""
-        self.pending += 1
-
-    def sync(self, stop_on_status: bool = False) -> None:
-        """Do the deferred steps.  ``stop_on_status``: stop after the step that changed the status
-        (touchdown, failure), the rest staying deferred (see :meth:`discard_pending`)."""
-        n = self.pending
-        self.pending = 0
-        if n:
-            self.pending = self.advance(n, stop_on_status)
-
-    def discard_pending(self) -> None:
-        """Forget the deferred steps (a stopped vehicle steps no more)."""
-        self.pending = 0
-
-    def advance(self, n: int, stop_on_status: bool = False) -> int:
-        """``n`` physics steps with the present commands: the same operations, in the same order,
-        as ``n`` calls of :meth:`step`, a flying vehicle in a steady wind field advancing in one
-        compiled call (:func:`~ppg_sitl.sim.kernel.physics_steps`) until its status changes.
-        Returns the steps not done (``stop_on_status`` and the status changed; else 0)."""
-        act = self.actuators
-        dt = self.dt
-        while n > 0:
-            status = self.status
-            wf = self.wind
-            if (status != "flying" or self.steps == 0 or not wf.is_steady
-                    or (wf.speed_m_s, wf.from_deg, wf.vertical_m_s) != self._wind_key):
-                self.step()  # (the wind is sampled there: a non-steady field every step)
-                n -= 1
-            else:
-                code, done = physics_steps(n, self.X, self.u, self.env, self.P, self.model.extra, act.state,
-                                           act.pvec, self._k)
-                for _ in range(done):
-                    self.t += dt
-                self.steps += done
-                n -= done
-                if code == STEP_BAD_POWER:
-                    act.raise_bad_demand()
-                if code:
-                    if code == STEP_LANDED:
-                        self._touch_down(self._k[K_VP:K_VP + 3])
-                    else:
-                        self.status = "failed"
-                        self.status_text = _DOMAIN_TEXT[code](self._k.item(K_VALUE))
-            if stop_on_status and self.status != status:
-                return n
-        return 0
-
     def _sample_wind(self) -> None:
         """Sample the wind field into env; a steady field without turbulence or gusts is sampled once
         (until its steady attributes change)."""
@@ -333,8 +273,6 @@ class Simulation:
         """The true state at the present time (payload-centred, see :class:`~ppg_sitl.sim.truth.Truth`).
 
         After touchdown or a failure: resting on the ground, upright at the last heading."""
-        if self.pending:
-            self.sync()
         status = self.status
         b = truth_vector(self.X, self.u, self.env, self.P, self.model.extra, self._k, status == "flying")
         pos, vel, acc, q, eul_p, w_p, sf, v_air_p, wind, eul_c, w_c, v_c, sc = _TRUTH_SLICES(b)
@@ -349,8 +287,6 @@ class Simulation:
     @property
     def state(self) -> np.ndarray:
         """A copy of the model state (16 entries; 18 with the relative-roll joint) for logs and tests."""
-        if self.pending:
-            self.sync()
         return self.X.copy()
 
 

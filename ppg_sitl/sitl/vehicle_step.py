@@ -7,15 +7,7 @@ Each :meth:`VehicleStep.step`:
    its last call; its latest command holds between calls.  Without a command from it (no
    autopilot, or it returned None: MANUAL) the input mixer decides (RC override / joystick,
    an external autopilot's servo or HIL outputs, else the trim);
-2. the simulation steps (not once the vehicle has stopped: it left the model's domain).  In
-   lock-step (``speedup`` max) the steps between two events are deferred
-   (:meth:`~ppg_sitl.sim.simulation.Simulation.defer_step`) and done together when something
-   may look at the vehicle: a sensor tick that reads the truth (a GPS feed, an IMU sample
-   somebody will read), a truth row, due telemetry, every 4th step (the run loop receives
-   then, and the protocol timers run), SIM_PAUSE_AT's time, the end of ``--duration``, a new
-   actuator command (any other read of the truth does them too).  The flight is the same bit
-   for bit; a touchdown or a failure is told (the event, the log line's time) when they are
-   done, up to 3 steps later;
+2. the simulation steps (not once the vehicle has stopped: it left the model's domain);
 3. the sensors are sampled at their rates (:mod:`ppg_sitl.sitl.sensing`) and the truth CSV row
    written;
 4. the telemetry that is due goes out (no message, encoder or log error stops the vehicle);
@@ -51,10 +43,6 @@ class VehicleStep:
         self._next_fail_text = 0.0
         self._last_status = process.sim.status
         self.ctrl_every = 0  #: steps between autopilot calls (0: no autopilot)
-        cfg = process.cfg
-        #: defer the physics steps between events (lock-step, a simulation that can)
-        self.defer = not math.isfinite(cfg.speedup) and hasattr(process.sim, "defer_step")
-        self._end_k = int(round(cfg.duration_s / process.dt)) if cfg.duration_s is not None else -1
 
     def plug_autopilot(self, ap) -> None:
         """Call ``ap`` (the process's autopilot slot, or None) at its control rate."""
@@ -116,56 +104,27 @@ class VehicleStep:
             else:
                 cmd = self.choose_command()
             if cmd is not self.applied_command:
-                if self.defer:
-                    self.sync()  # the deferred steps ran with the command before
                 try:
                     p.sim.actuators.command(cmd.brake_left, cmd.brake_right, cmd.throttle)
                     self.applied_command = cmd
                 except ValueError:
                     p.counts["rejected_inputs"] += 1
             sim = p.sim
-            if self.defer and sim.status == "flying":  # (landed: one step at a time, as cheap)
-                sim.pending += 1  # (Simulation.defer_step, inline)
-                p._truth = None
-            else:
-                sim.step()
-                p._truth = None
-                if sim.status != self._last_status:
-                    self._check_status()
+            sim.step()
+            p._truth = None
+            if sim.status != self._last_status:
+                self._check_status()
         p.k = k = k + 1
         p.t = t = k * p.dt
         if not self.failed:  # a stopped vehicle has no state to sense or log; it still talks
-            tick = k % sensing.gps_every == 0 or k % sensing.imu_every == 0
-            if self.defer and (k & 3 == 0 or p.logs.truth_logging or t + 1e-9 >= p.streams._earliest
-                               or t + 1e-9 >= p.pause_at or k == self._end_k):
-                self.sync()
-            if tick and not self.failed:
-                sensing.tick(k, self._truth_now, self.imu_wanted)
-            if p.logs.truth_logging and not self.failed:
+            if k % sensing.gps_every == 0 or k % sensing.imu_every == 0:
+                sensing.tick(k, p.truth, self.imu_wanted)
+            if p.logs.truth_logging:
                 p.logs.truth(p.truth(), getattr(p.sim, "sensors", None))
         if t + 1e-9 >= p.streams._earliest:
             self.telemetry()
         if k & 3 == 0:
             self.services()
-
-    def _truth_now(self):
-        """The truth now, the deferred steps done (the sensor schedule's truth)."""
-        self.sync()
-        return self.p.truth()
-
-    def sync(self) -> None:
-        """Do the deferred physics steps; a status change on the way is told at once and a
-        failure drops the steps after it (a stopped vehicle steps no more)."""
-        sim = self.p.sim
-        if not (self.defer and sim.pending):
-            return
-        while sim.pending:
-            sim.sync(stop_on_status=True)
-            if sim.status != self._last_status:
-                self._check_status()
-                if self.failed:
-                    sim.discard_pending()
-        self.p._truth = None
 
     def _check_status(self) -> None:
         p = self.p
@@ -187,8 +146,6 @@ class VehicleStep:
         p = self.p
         self.stopped_reason = reason
         self.failed = True
-        if self.defer:
-            p.sim.discard_pending()
         log.error("t=%.2f %s; vehicle stopped", p.t, reason)
         p.event(reason + "; vehicle stopped", M.MAV_SEVERITY_EMERGENCY)
         self._next_fail_text = p.t + FAIL_TEXT_EVERY_S
