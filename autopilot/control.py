@@ -46,6 +46,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
+from autopilot import control_kernel as _k
 from autopilot.gains import Gains
 from autopilot.nav import NavState
 from ppg_sitl.sitl.mavlink.inputs import ActuatorCommand
@@ -58,7 +61,7 @@ _RHO0 = 1.225
 #: (held all round the circle, the turn ran 15-20 deg ahead).  Otherwise it holds whenever the
 #: reference moves (heading steps, track turns: integrating their lag winds it up; integrating
 #: whenever within this of the set point made fly figure-eight 53-68 m off its legs, was 6)
-HDG_SLEW_RAD = 0.1
+HDG_SLEW_RAD = _k.HDG_SLEW_RAD  # 0.1 (the compiled update's constant)
 #: s: first-order low-pass of the forward speed u_c fed to the speed loop's P and D parts.  The
 #: estimate is the pitot reading less the swing term q L (gyro noise times the 6.85 m arm), both
 #: unfiltered: fed straight through AP_SPD_KP they rippled both brakes (calm, seed 1: 0.024 rms
@@ -69,7 +72,7 @@ HDG_SLEW_RAD = 0.1
 #: (autopilot.gains.Weights.speed_filter_s, the same value): with the canopy's u_c, a 0.3 s brake
 #: lag and no low-pass in the design, the speed loop's Ki -0.30 / Kp -0.22 rang the brake sum at
 #: 1.07 Hz (0.007 deflection RMS there, calm); changing this time constant alone moved the ring
-SPD_U_TAU_S = 0.2
+SPD_U_TAU_S = _k.SPD_U_TAU_S  # 0.2
 #: a set point that does not itself turn: the heading integrator holds while the reference turns
 #: faster than this fraction of AP_HDG_RMAX (a heading step, a track's turn).  A set point moved
 #: slowly (a track in wind: the crab and the L1 point move it by a few tenths of a degree a second)
@@ -77,7 +80,7 @@ SPD_U_TAU_S = 0.2
 #: rad/s), it stayed frozen at a value left by an earlier turn, and with the P, D and roll terms
 #: that held the vehicle 30-60 deg off its set heading for tens of seconds (wind test, seed 1: the
 #: leg out of a loiter 230-255 m off its line)
-HDG_SLEW_RATE_FRAC = 0.25
+HDG_SLEW_RATE_FRAC = _k.HDG_SLEW_RATE_FRAC  # 0.25
 
 
 def _isa_density(alt_m: float) -> float:
@@ -101,21 +104,71 @@ class Setpoint:
     course_mode: bool = False  #: heading_rad is a course over ground (track) rather than a heading
 
 
+def _state(i: int, doc: str = "") -> property:
+    """A float attribute kept in the controller's state array (the compiled update's state)."""
+
+    def get(self) -> float:
+        return float(self._st[i])
+
+    def put(self, value: float) -> None:
+        self._st[i] = value
+
+    return property(get, put, doc=doc)
+
+
 class Controller:
-    """``update(dt_s, nav, sp) -> ActuatorCommand`` (source "autopilot"); ``reset()``."""
+    """``update(dt_s, nav, sp) -> ActuatorCommand`` (source "autopilot"); ``reset()``.
+
+    The update's arithmetic is one compiled call (:func:`autopilot.control_kernel.update`) on the
+    state array ``_st``; the attributes below read (and write) it."""
+
+    i_alt = _state(_k.S_I_ALT)
+    i_spd = _state(_k.S_I_SPD)
+    i_hdg = _state(_k.S_I_HDG)
+    p_alt = _state(_k.S_P_ALT)
+    p_spd = _state(_k.S_P_SPD)
+    p_hdg = _state(_k.S_P_HDG)
+    u_f = _state(_k.S_U_F)
+    psi_f = _state(_k.S_PSI_F)
+    r_f1 = _state(_k.S_R_F1)
+    r_f = _state(_k.S_R_F)
+    p_f = _state(_k.S_P_F)
+    rr_f1 = _state(_k.S_RR_F1)
+    rr_f = _state(_k.S_RR_F)
+    n_ic1 = _state(_k.S_N_IC1, "the brake-difference notch's two integrator states")
+    n_ic2 = _state(_k.S_N_IC2)
+    psi_ref = _state(_k.S_PSI_REF, "the heading reference after the turn-rate limit")
+    psi_ref_rate = _state(_k.S_PSI_REF_RATE)
+    thrust_N = _state(_k.S_THRUST)
+    delta_e = _state(_k.S_DELTA_E)
+    delta_r = _state(_k.S_DELTA_R)
+    alt_error_m = _state(_k.S_E_ALT)
+    speed_error_m_s = _state(_k.S_E_SPD)
+    heading_error_rad = _state(_k.S_E_HDG)
 
     def __init__(self, gains: Gains | None = None, *, ref_tau_s: float | None = None,
                  heading_rate_ff: float | None = None):
-        #: the gains (may be replaced at any time, e.g. after a parameter change)
-        self.gains = gains if gains is not None else Gains.default()
         #: overrides of AP_REF_TAU and AP_HDG_RFF (None: the gains' values)
         self._ref_tau_s = None if ref_tau_s is None else float(ref_tau_s)
         self._heading_rate_ff = None if heading_rate_ff is None else float(heading_rate_ff)
+        #: the gains (may be replaced at any time, e.g. after a parameter change: packed then)
+        self.gains = gains if gains is not None else Gains.default()
         #: the heading integrator holds while the reference slews (the turn-rate feed-forward flies
         #: the turn; the swing makes the turn run ahead of the reference and then stall, which an
         #: integrating loop would carry on as an overshoot)
         self.freeze_hdg_integrator_in_turns = True
+        self._st = np.zeros(_k.N_STATE)
+        self._out = np.zeros(3)
         self.reset()
+
+    @property
+    def gains(self) -> Gains:
+        return self._gains
+
+    @gains.setter
+    def gains(self, gains: Gains) -> None:
+        self._gains = gains
+        self._g = _k.pack_gains(gains, self.ref_tau_s, self.heading_rate_ff)
 
     @property
     def ref_tau_s(self) -> float:
@@ -125,29 +178,24 @@ class Controller:
     def heading_rate_ff(self) -> float:
         return self.gains.hdg_rate_ff if self._heading_rate_ff is None else self._heading_rate_ff
 
+    @property
+    def _engaged(self) -> bool:
+        return bool(self._st[_k.S_ENGAGED])
+
+    @property
+    def _u_prev(self) -> float | None:
+        return float(self._st[_k.S_U_PREV]) if self._engaged else None
+
+    @property
+    def _n_key(self) -> tuple[float, float, float] | None:
+        st = self._st
+        if not st[_k.S_N_KEYED]:
+            return None
+        return float(st[_k.S_N_DT]), float(st[_k.S_N_W]), float(st[_k.S_N_ZETA])
+
     def reset(self) -> None:
         """Forget the integrators; the next update engages the loops at the present outputs."""
-        self.i_alt = 0.0
-        self.i_spd = 0.0
-        self.i_hdg = 0.0
-        self._engaged = False
-        self.p_alt = self.p_spd = self.p_hdg = 0.0
-        self._u_prev = None
-        self.u_f = 0.0
-        self.psi_f = 0.0
-        self.r_f1 = self.r_f = 0.0
-        self.p_f = 0.0
-        self.rr_f1 = self.rr_f = 0.0
-        self.n_ic1 = self.n_ic2 = 0.0  #: the brake-difference notch's two integrator states
-        self._n_key = None
-        self.psi_ref = 0.0  #: the heading reference after the turn-rate limit
-        self.psi_ref_rate = 0.0
-        self.thrust_N = 0.0
-        self.delta_e = 0.0
-        self.delta_r = 0.0
-        self.alt_error_m = 0.0
-        self.speed_error_m_s = 0.0
-        self.heading_error_rad = 0.0
+        self._st[:] = 0.0
         self.last = ActuatorCommand(source="autopilot")
 
     def _heading(self, nav: NavState, sp: Setpoint) -> tuple[float, float]:
@@ -157,123 +205,15 @@ class Controller:
         return nav.yaw, float(nav.omega_p[2])
 
     def update(self, dt_s: float, nav: NavState, sp: Setpoint) -> ActuatorCommand:
-        g = self.gains
-        dt = float(dt_s)
-        if dt < 0.0:
-            dt = 0.0
-        h = nav.alt_msl_m
-        u = nav.forward_speed_m_s
-        psi, r = self._heading(nav, sp)
-        if not self._engaged:
-            self.p_alt, self.p_spd, self.p_hdg = h, u, psi
-            self._u_prev = u
-            self.u_f = u
-            self.psi_f, self.r_f1, self.r_f = psi, r, r
-            self.psi_ref = psi
-            self._engaged = True
-        # heading and yaw rate low-passed (the yaw rate twice): the payload's relative yaw under the
-        # canopy (~5 rad/s, lightly damped) is not fed back
-        tf = g.hdg_rate_tau_s
-        c = 1.0 if tf <= dt else dt / tf
-        self.r_f1 += c * (r - self.r_f1)
-        self.r_f += c * (self.r_f1 - self.r_f)
-        self.p_f += c * (float(nav.omega_p[0]) - self.p_f)
-        self.psi_f = wrap_pi(self.psi_f + c * wrap_pi(psi - self.psi_f))
-        # the P parts' zeros follow the set points (see the module docstring)
-        tau = self.ref_tau_s
-        f = 1.0 if tau <= dt else dt / tau
-        self.p_alt += f * (sp.alt_msl_m - self.p_alt)
-        self.p_spd += f * (sp.forward_speed_m_s - self.p_spd)
-        self.p_hdg = self.psi_ref  # the heading reference is already shaped (rate and acceleration limits)
-        cu = 1.0 if SPD_U_TAU_S <= dt else dt / SPD_U_TAU_S
-        self.u_f += cu * (u - self.u_f)
-        du = (self.u_f - self._u_prev) / dt if dt > 0.0 else 0.0
-        self._u_prev = self.u_f
-
-        # --- altitude by thrust
-        e_h = sp.alt_msl_m - h
-        self.alt_error_m = e_h
-        rho = _isa_density(h)
-        V = nav.airspeed_m_s
-        if V < 0.0:
-            V = 0.0
-        t_max = self._thrust(1.0, V, rho)
-        if g.thrust_max_N < t_max:
-            t_max = g.thrust_max_N
-        F = g.thrust_ff_N + self.i_alt - g.alt_kp * (h - self.p_alt) - g.alt_kd * nav.alt_rate_m_s
-        if sp.throttle_enabled:
-            push = g.alt_ki * e_h
-            if not ((F >= t_max and push > 0.0) or (F <= 0.0 and push < 0.0)):
-                self.i_alt += push * dt
-        F = 0.0 if F < 0.0 else t_max if F > t_max else F
-        self.thrust_N = F if sp.throttle_enabled else 0.0
-        throttle = self._throttle(F, V, rho) if sp.throttle_enabled else 0.0
-
-        # --- speed by the brake sum, heading by the brake difference
-        e_u = sp.forward_speed_m_s - u
-        self.speed_error_m_s = e_u
-        de = g.brake_ff + self.i_spd - g.spd_kp * (self.u_f - self.p_spd) - g.spd_kd * du
-        # the heading reference turns toward the set point at most at AP_HDG_RMAX (plus the set
-        # point's own rate); that rate is fed forward
-        self.heading_error_rad = wrap_pi(sp.heading_rad - psi)
-        r_sp = sp.heading_rate_rad_s
-        rmax = g.hdg_rate_max
-        # rate that would reach the set point with the acceleration limit (a bang-bang profile)
-        err = wrap_pi(sp.heading_rad - self.psi_ref)
-        amax = g.hdg_acc_max
-        stop = math.sqrt(2.0 * amax * abs(err))
-        want = math.copysign(rmax if rmax < stop else stop, err) + r_sp
-        prev = self.psi_ref_rate
-        dmax = amax * dt
-        r_ff = prev - dmax if want < prev - dmax else prev + dmax if want > prev + dmax else want
-        if dt > 0.0 and abs(err) < abs(r_ff - r_sp) * dt:  # arrive exactly
-            r_ff = r_sp + err / dt
-        self.psi_ref = wrap_pi(self.psi_ref + r_ff * dt)
-        self.psi_ref_rate = r_ff
-        e_p = wrap_pi(self.psi_ref - self.psi_f)
-        emax = g.hdg_err_max
-        e_pc = -emax if e_p < -emax else emax if e_p > emax else e_p
-        # the rate reference through the same two low-passes as the measured rate
-        self.rr_f1 += c * (r_ff - self.rr_f1)
-        self.rr_f += c * (self.rr_f1 - self.rr_f)
-        dr = (self.heading_rate_ff * r_ff + self.i_hdg - g.hdg_kp * wrap_pi(self.psi_f - self.p_hdg)
-              - g.hdg_kd * (self.r_f - self.rr_f) - g.hdg_roll_damper * self.p_f - g.hdg_roll_gain * nav.roll)
-        if g.hdg_notch_rad_s > 0.0:
-            dr = self._notch(dr, dt)
-        full = g.max_deflection
-        # mixing: the difference (heading) has priority over the sum (speed): a brake that would
-        # go below zero or beyond full travel shifts both, so delta_r survives as long as it fits
-        dl_c, dr_c = 0.5 * (de - dr), 0.5 * (de + dr)
-        lo = dl_c if dl_c < dr_c else dr_c
-        if lo < 0.0:
-            dl_c -= lo
-            dr_c -= lo
-        hi = dl_c if dl_c > dr_c else dr_c
-        if hi > full:
-            dl_c -= hi - full
-            dr_c -= hi - full
-        dl_c = 0.0 if dl_c < 0.0 else full if dl_c > full else dl_c
-        dr_c = 0.0 if dr_c < 0.0 else full if dr_c > full else dr_c
-        de_eff, dr_eff = dl_c + dr_c, dr_c - dl_c
-        push_u = g.spd_ki * e_u
-        if not ((de_eff < de - 1e-9 and push_u > 0.0) or (de_eff > de + 1e-9 and push_u < 0.0)):
-            self.i_spd += push_u * dt
-        push_p = g.hdg_ki * e_pc
-        if r_sp != 0.0:
-            slewing = abs(err) > HDG_SLEW_RAD  # a turning set point (loiter): far from it only
-        else:
-            # a fixed set point or one moved slowly: while the reference turns at a fair part of its
-            # rate limit (a heading step, a track turn)
-            slewing = abs(r_ff) > HDG_SLEW_RATE_FRAC * rmax
-        if self.freeze_hdg_integrator_in_turns and slewing:
-            # the reference is slewing to a set point far from it (a heading step), or the vehicle
-            # lags it far: the feed-forward flies the turn.  Following a set point that itself turns
-            # (a loiter: all within a few degrees) the integrator trims what the feed-forward misses
-            push_p = 0.0
-        if not ((dr_eff < dr - 1e-9 and push_p > 0.0) or (dr_eff > dr + 1e-9 and push_p < 0.0)):
-            self.i_hdg += push_p * dt
-        self.delta_e, self.delta_r = de_eff, dr_eff
-        cmd = ActuatorCommand(dl_c / full, dr_c / full, throttle, "autopilot")
+        psi = nav.course_rad if sp.course_mode and nav.ground_speed_m_s > 1.0 else nav.yaw
+        w = nav.omega_p
+        out = self._out
+        _k.update(self._st, self._g, out, float(dt_s), nav.alt_msl_m, nav.forward_speed_m_s, psi,
+                  w[2], w[0], nav.airspeed_m_s, nav.alt_rate_m_s, nav.roll, sp.alt_msl_m,
+                  sp.forward_speed_m_s, sp.heading_rad, sp.throttle_enabled,
+                  sp.heading_rate_rad_s, self.freeze_hdg_integrator_in_turns)
+        bl, br, thr = out.tolist()
+        cmd = ActuatorCommand(bl, br, thr, "autopilot")
         self.last = cmd
         return cmd
 
@@ -281,40 +221,13 @@ class Controller:
         """The brake-difference command through the notch at AP_HDG_NOTCH (rad/s), damping
         AP_HDG_NZETA: (s^2 + w^2) / (s^2 + 2 zeta w s + w^2), discretised by the trapezoidal rule
         with the frequency pre-warped (a state-variable filter: exact zero at w for any dt)."""
-        g = self.gains
-        if dt <= 0.0:
-            return x - 2.0 * g.hdg_notch_zeta * self.n_ic1 if self._n_key is not None else x
-        key = (dt, g.hdg_notch_rad_s, g.hdg_notch_zeta)
-        if key != self._n_key:
-            gg = math.tan(0.5 * g.hdg_notch_rad_s * dt)
-            k = 2.0 * g.hdg_notch_zeta
-            a1 = 1.0 / (1.0 + gg * (gg + k))
-            if self._n_key is None:  # engage at rest on the present command (no step through the notch)
-                self.n_ic1, self.n_ic2 = 0.0, x
-            self._n_key = key
-            self._n_a = (a1, gg * a1, gg * gg * a1, k)
-        a1, a2, a3, k = self._n_a
-        v3 = x - self.n_ic2
-        v1 = a1 * self.n_ic1 + a2 * v3
-        v2 = self.n_ic2 + a2 * self.n_ic1 + a3 * v3
-        self.n_ic1 = 2.0 * v1 - self.n_ic1
-        self.n_ic2 = 2.0 * v2 - self.n_ic2
-        return x - k * v1
+        return float(_k.notch(self._st, self._g, float(x), float(dt)))
 
     # ---------------------------------------------------------------- motor map
     def _thrust(self, s: float, V: float, rho: float) -> float:
-        g = self.gains
-        if s <= 0.0:
-            return 0.0
-        return g.static_thrust_N * s * s * max(0.0, 1.0 - V / (s * g.zero_thrust_airspeed_m_s)) * rho / _RHO0
+        return float(_k.thrust(self._g, float(s), float(V), float(rho)))
 
     def _throttle(self, F: float, V: float, rho: float) -> float:
         """Throttle (rotor speed fraction) giving thrust F at airspeed V: the root of
         Ts rho/rho0 (s^2 - s V/V0) = F."""
-        g = self.gains
-        if F <= 0.0:
-            return 0.0
-        a = V / g.zero_thrust_airspeed_m_s
-        c = F / (g.static_thrust_N * rho / _RHO0)
-        s = 0.5 * (a + math.sqrt(a * a + 4.0 * c))
-        return min(max(s, 0.0), 1.0)
+        return float(_k.throttle_for(self._g, float(F), float(V), float(rho)))

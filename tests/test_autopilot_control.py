@@ -210,3 +210,32 @@ def test_brake_difference_notch():
     a = [off.update(dt, nav, sp) for _ in range(5)][-1]
     b = [on.update(dt, nav, sp) for _ in range(5)][-1]
     assert a.brake_right - a.brake_left != b.brake_right - b.brake_left
+
+
+def test_compiled_update_matches_interpreted():
+    """The compiled update (autopilot/control_kernel.py) gives the bits of its own Python source run
+    interpreted (what NUMBA_DISABLE_JIT=1 runs): random navigation, set points, time steps, resets."""
+    import random
+
+    import numpy as np
+
+    from autopilot import control_kernel as K
+
+    rng = random.Random(3)
+    c = Controller(Gains.default())
+    st, g = np.zeros(K.N_STATE), c._g
+    out_c, out_i = np.zeros(3), np.zeros(3)
+    st_i = st.copy()
+    py = getattr(K.update, "py_func", K.update)
+    for k in range(400):
+        if k % 150 == 149:
+            st[:] = st_i[:] = 0.0
+        args = (rng.choice([0.02, 0.0, rng.uniform(-0.01, 0.3)]), rng.uniform(-50.0, 300.0),
+                rng.uniform(-2.0, 20.0), rng.uniform(-4.0, 4.0), rng.gauss(0.0, 0.5),
+                rng.gauss(0.0, 0.5), rng.uniform(-1.0, 20.0), rng.gauss(0.0, 2.0),
+                rng.gauss(0.0, 0.3), rng.uniform(0.0, 300.0), rng.uniform(0.0, 15.0),
+                rng.uniform(-4.0, 4.0), rng.random() > 0.1, rng.choice([0.0, rng.gauss(0.0, 0.2)]),
+                rng.random() > 0.2)
+        K.update(st, g, out_c, *args)
+        py(st_i, g, out_i, *args)
+        assert out_c.tolist() == out_i.tolist() and st.tolist() == st_i.tolist()
