@@ -209,9 +209,9 @@ class Controller:
         w = nav.omega_p
         out = self._out
         _k.update(self._st, self._g, out, float(dt_s), nav.alt_msl_m, nav.forward_speed_m_s, psi,
-                  w[2], w[0], nav.airspeed_m_s, nav.alt_rate_m_s, nav.roll, sp.alt_msl_m,
-                  sp.forward_speed_m_s, sp.heading_rad, sp.throttle_enabled,
-                  sp.heading_rate_rad_s, self.freeze_hdg_integrator_in_turns)
+                  w[2], w[0], nav.airspeed_m_s, nav.alt_rate_m_s, nav.roll, float(sp.alt_msl_m),
+                  float(sp.forward_speed_m_s), float(sp.heading_rad), bool(sp.throttle_enabled),
+                  float(sp.heading_rate_rad_s), bool(self.freeze_hdg_integrator_in_turns))
         bl, br, thr = out.tolist()
         cmd = ActuatorCommand(bl, br, thr, "autopilot")
         self.last = cmd

@@ -141,12 +141,7 @@ def notch(st, g, x, dt):
     return x - k * v1
 
 
-_f8 = numba.float64
-_a8 = numba.float64[::1]
-
-
-@numba.njit(numba.void(_a8, _a8, _a8, *[_f8] * 12, numba.boolean, _f8, numba.boolean), cache=True,
-            fastmath=False)
+@_jit
 def update(st, g, out, dt, h, u, psi, r, p, V, alt_rate, roll, sp_alt, sp_u, sp_hdg,
            throttle_enabled, sp_rate, freeze):
     """One control step; ``out`` <- (brake left, brake right, throttle) as command fractions."""
