@@ -157,6 +157,7 @@ class Controller:
         #: the turn; the swing makes the turn run ahead of the reference and then stall, which an
         #: integrating loop would carry on as an overshoot)
         self.freeze_hdg_integrator_in_turns = True
+        _k.warm()
         self._st = np.zeros(_k.N_STATE)
         self._out = np.zeros(3)
         self.reset()

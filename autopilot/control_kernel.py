@@ -71,6 +71,22 @@ def pack_gains(g, ref_tau_s: float, heading_rate_ff: float) -> np.ndarray:
     return a
 
 
+_warm = False
+
+
+def warm() -> None:
+    """Load (or compile) :func:`update` once per process with the argument types the controller
+    passes (C-contiguous float64 arrays, floats, bools), so that its first call in a flight does
+    not load it inside the control loop."""
+    global _warm
+    if _warm:
+        return
+    _warm = True
+    st, out = np.zeros(N_STATE), np.zeros(3)
+    g = np.ones(N_GAINS)
+    update(st, g, out, 0.02, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, True, 0.0, True)
+
+
 @_jit
 def isa_density(alt_m):
     """ISA troposphere density, kg/m^3 (the controller's own copy: no model import at run time)."""
