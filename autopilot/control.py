@@ -199,13 +199,8 @@ class Controller:
         self._st[:] = 0.0
         self.last = ActuatorCommand(source="autopilot")
 
-    def _heading(self, nav: NavState, sp: Setpoint) -> tuple[float, float]:
-        """(measured heading or course, its rate)."""
-        if sp.course_mode and nav.ground_speed_m_s > 1.0:
-            return nav.course_rad, float(nav.omega_p[2])
-        return nav.yaw, float(nav.omega_p[2])
-
     def update(self, dt_s: float, nav: NavState, sp: Setpoint) -> ActuatorCommand:
+        # the measured heading (or the course over ground, flying a track) and its rate omega_p[2]
         psi = nav.course_rad if sp.course_mode and nav.ground_speed_m_s > 1.0 else nav.yaw
         w = nav.omega_p
         out = self._out
