@@ -90,6 +90,18 @@ class QgcLike:
             except OSError:  # (an ICMP error from an earlier send)
                 break
 
+    def param_set(self, name: str, value: float, timeout: float = 5.0, tries: int = 4):
+        """PARAM_SET, resent until the vehicle's PARAM_VALUE of ``name`` says ``value``, as QGC's
+        ParameterManager does; returns that PARAM_VALUE (None: never confirmed)."""
+        self.drain()
+        for _ in range(tries):
+            self.mav.param_set_send(1, 1, name.encode(), float(value), M.MAV_PARAM_TYPE_REAL32)
+            m = self.recv("PARAM_VALUE", timeout, cond=lambda m: m.param_id == name
+                          and m.param_value == float(value))
+            if m is not None:
+                return m
+        return None
+
     def cmd(self, command: int, *p: float, timeout: float = 5.0, tries: int = 4):
         """COMMAND_LONG, resent with an incremented confirmation until ACKed, as QGC does."""
         self.drain()
@@ -195,7 +207,12 @@ class QgcLike:
 def test_qgc_connection_sequence_then_mission_and_rtl(tmp_path):
     gcs = QgcLike()
     api = Watcher()
-    veh = start_vehicle(tmp_path, gcs.port, api.port, "max")
+    # The clock is held while the GCS connects (``--start-paused``; the HEARTBEAT still comes once a
+    # wall second) and released before arming: QGC connects to a vehicle in real time, seconds of
+    # flight.  Here, at --speedup max on a loaded machine, the sequence once took ~1000 simulated
+    # seconds of loitering, so the battery failsafe (20 %, 1195 s) sent the vehicle home in the
+    # middle of the circle being judged.
+    veh = start_vehicle(tmp_path, gcs.port, api.port, "max", "--start-paused")
     try:
         assert gcs.recv("HEARTBEAT", 300) is not None, "vehicle did not start"  # (cold numba)
         # AUTOPILOT_VERSION via REQUEST_MESSAGE
@@ -224,7 +241,8 @@ def test_qgc_connection_sequence_then_mission_and_rtl(tmp_path):
         for it, g in zip(items, got):
             assert (g.seq, g.command, g.frame) == (it.seq, it.command, it.frame)
             assert g.x == round(it.lat_deg * 1e7) and g.y == round(it.lon_deg * 1e7)
-        # arm, MISSION, fly to the loiter
+        # the clock released (the vehicle's PARAM_VALUE SIM_PAUSE 0), then arm, MISSION, fly to the loiter
+        assert gcs.param_set("SIM_PAUSE", 0.0) is not None, "the clock was not released"
         ack = gcs.cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
         ack = gcs.cmd(M.MAV_CMD_DO_SET_STANDARD_MODE, M.MAV_STANDARD_MODE_MISSION)
