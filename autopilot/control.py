@@ -53,9 +53,6 @@ from autopilot.gains import Gains
 from autopilot.nav import NavState
 from ppg_sitl.sitl.mavlink.inputs import ActuatorCommand
 
-_RHO0 = 1.225
-
-
 #: rad: following a set point that itself turns (a loiter's feed-forward turn rate) the heading
 #: integrator works while the reference is within this of the set point: it trims the steady turn
 #: (held all round the circle, the turn ran 15-20 deg ahead).  Otherwise it holds whenever the
@@ -81,13 +78,6 @@ SPD_U_TAU_S = _k.SPD_U_TAU_S  # 0.2
 #: that held the vehicle 30-60 deg off its set heading for tens of seconds (wind test, seed 1: the
 #: leg out of a loiter 230-255 m off its line)
 HDG_SLEW_RATE_FRAC = _k.HDG_SLEW_RATE_FRAC  # 0.25
-
-
-def _isa_density(alt_m: float) -> float:
-    """ISA troposphere density, kg/m^3 (the controller's own copy: no model import at run time)."""
-    h = min(max(alt_m, -1000.0), 11000.0)
-    t = 288.15 - 0.0065 * h
-    return _RHO0 * (t / 288.15) ** 4.2558797
 
 
 def wrap_pi(a: float) -> float:
