@@ -516,12 +516,7 @@ def main(argv=None) -> int:
     if entry and args.verb == "simulate":
         # its files are closed: end without tearing the interpreter down (numba, numpy:
         # 0.1-0.4 s of a benchmarked whole process)
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except (OSError, ValueError):
-                pass
-        os._exit(rc)
+        ca.exit_now(rc)
     return rc
 
 

@@ -142,6 +142,22 @@ def factory_spec(text: str) -> str:
     return text
 
 
+def exit_now(rc: int):
+    """End the process at once with ``rc``, skipping the interpreter's teardown (numba, numpy:
+    0.1-0.4 s): the logging handlers and standard streams are flushed first, so nothing said is
+    lost.  Only for a process whose files are already closed."""
+    import logging
+    import os
+
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing more to say
+            pass
+    os._exit(rc)
+
+
 def main_exit(func, args, verb: str) -> int:
     """Run a verb: CliError -> one line and 2, Ctrl-C -> 130, a closed pipe -> 0."""
     try:

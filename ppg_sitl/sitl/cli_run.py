@@ -156,13 +156,7 @@ def run_main(args) -> int:
         # a vehicle process started by fly (the variable is set for that child only): its logs
         # are closed, so end here rather than tear the interpreter down (numba, numpy: 60-250 ms
         # the caller waits for)
-        logging.shutdown()
-        for f in (sys.stdout, sys.stderr):
-            try:
-                f.flush()
-            except (OSError, ValueError):  # a closed pipe: nothing more to say
-                pass
-        os._exit(rc)
+        ca.exit_now(rc)
     return rc
 
 
