@@ -19,6 +19,19 @@ DURATION = 40.0  # one cycle of the rich excitation
 Z_MAX = 3.5      # recovered parameters within this many stated sigma of the truth
 
 
+def synth_log(capsys, log, hide: str, seed: int) -> str:
+    """``ppg-sitl synth --hide HIDE`` of DURATION s into ``log``; its standard output."""
+    assert main(["synth", "--hide", hide, "--duration", str(DURATION), "--seed", str(seed),
+                 "--out", str(log)]) == 0
+    return capsys.readouterr().out
+
+
+def diagnose_json(capsys, log, *args: str) -> dict:
+    """``ppg-sitl diagnose LOG --json --no-progress ARGS``: its JSON."""
+    assert main(["diagnose", str(log), "--json", "--no-progress", *args]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
 @pytest.fixture(scope="module")
 def model():
     return Model.load()
@@ -82,12 +95,9 @@ def test_wind_is_invisible_to_the_imu_alone(model, tmp_path):
 
 def test_cli_synth_diagnose_json_and_overlay_flies(tmp_path, capsys):
     log = tmp_path / "m.csv"
-    assert main(["synth", "--hide", "mass_error:payload_mass_kg=104,payload_inertia_scale=1.4",
-                 "--duration", str(DURATION), "--seed", "9", "--out", str(log)]) == 0
-    capsys.readouterr()
+    synth_log(capsys, log, "mass_error:payload_mass_kg=104,payload_inertia_scale=1.4", 9)
     rep = tmp_path / "rep"
-    assert main(["diagnose", str(log), "--json", "--report", str(rep), "--no-progress"]) == 0
-    out = json.loads(capsys.readouterr().out)
+    out = diagnose_json(capsys, log, "--report", str(rep))
     assert out["cause"] == "mass_error"
     assert {"name", "score"} <= set(out["candidates"][0])
     assert abs(out["parameters"]["payload_mass_kg"]["value"] - 104.0) < 0.5
@@ -180,12 +190,10 @@ def test_two_hidden_effects_are_both_found_and_flown(tmp_path, capsys):
     # the paper's case in small: a wind and a canopy-payload relative roll at once
     truth = {"wind_n_m_s": -3.0, "wind_e_m_s": 2.0, "k_roll": 1500.0, "c_roll": 20.0}
     log = tmp_path / "two.csv"
-    assert main(["synth", "--hide", "wind:wind_n_m_s=-3,wind_e_m_s=2,relative_roll:k_roll=1500,c_roll=20",
-                 "--duration", str(DURATION), "--seed", "5", "--out", str(log)]) == 0
-    assert "hidden: wind+relative_roll" in capsys.readouterr().out
+    assert "hidden: wind+relative_roll" in synth_log(
+        capsys, log, "wind:wind_n_m_s=-3,wind_e_m_s=2,relative_roll:k_roll=1500,c_roll=20", 5)
     ov = tmp_path / "ov.yaml"
-    assert main(["diagnose", str(log), "--json", "--no-progress", "--overlay", str(ov)]) == 0
-    out = json.loads(capsys.readouterr().out)
+    out = diagnose_json(capsys, log, "--overlay", str(ov))
     assert out["cause"] == "wind" and out["causes"] == ["wind", "relative_roll"], out["causes"]
     for p, v in truth.items():
         est = out["parameters"][p]
@@ -202,16 +210,11 @@ def test_diagnosis_against_the_fitted_overlay_finds_nothing_more(tmp_path, capsy
     """diagnose --vehicle OVERLAY replays the overlay's extensions: the log its fitted effect
     came from is ``none`` against it (and the effect against the base it was fitted on)."""
     log, ov = tmp_path / "lag.csv", tmp_path / "lag.yaml"
-    assert main(["synth", "--hide", "actuator_lag:brake_tau_s=0.3,motor_tau_s=0.6", "--duration", str(DURATION),
-                 "--seed", "2", "--out", str(log)]) == 0
-    capsys.readouterr()
-    assert main(["diagnose", str(log), "--json", "--no-progress", "--overlay", str(ov)]) == 0
-    out = json.loads(capsys.readouterr().out)
+    synth_log(capsys, log, "actuator_lag:brake_tau_s=0.3,motor_tau_s=0.6", 2)
+    out = diagnose_json(capsys, log, "--overlay", str(ov))
     assert out["cause"] == "actuator_lag" and out["overlay"] == str(ov)
     again = tmp_path / "again.yaml"
-    assert main(["diagnose", str(log), "--vehicle", str(ov), "--json", "--no-progress",
-                 "--overlay", str(again)]) == 0
-    out = json.loads(capsys.readouterr().out)
+    out = diagnose_json(capsys, log, "--vehicle", str(ov), "--overlay", str(again))
     assert out["cause"] == "none" and out["causes"] == [] and not again.exists(), out["candidates"][:2]
     # against an overlay whose lags are longer than the log's, the fit shortens them (a change
     # below zero), and the overlay it writes holds the log's own lags
@@ -221,9 +224,8 @@ def test_diagnosis_against_the_fitted_overlay_finds_nothing_more(tmp_path, capsy
     data["extensions"].update(brake_tau_s=0.5, motor_tau_s=1.0)
     longer, short = tmp_path / "longer.yaml", tmp_path / "short.yaml"
     longer.write_text(yaml.safe_dump(data))
-    assert main(["diagnose", str(log), "--vehicle", str(longer), "--effects", "actuator_lag", "--json",
-                 "--no-progress", "--overlay", str(short)]) == 0
-    out = json.loads(capsys.readouterr().out)
+    out = diagnose_json(capsys, log, "--vehicle", str(longer), "--effects", "actuator_lag",
+                        "--overlay", str(short))
     assert out["cause"] == "actuator_lag", out["candidates"]
     ext = yaml.safe_load(short.read_text())["extensions"]
     for p, own, truth in (("brake_tau_s", 0.5, 0.3), ("motor_tau_s", 1.0, 0.6)):
@@ -236,11 +238,8 @@ def test_turbulence_writes_an_overlay_that_then_explains_it(tmp_path, capsys):
     """A turbulence diagnosis writes its overlay (the gust statistics); against that overlay the
     same log's gusts are the vehicle's own: ``none``."""
     log, ov = tmp_path / "turb.csv", tmp_path / "turb.yaml"
-    assert main(["synth", "--hide", "turbulence:sigma_m_s=1,length_m=40", "--duration", str(DURATION),
-                 "--seed", "1", "--out", str(log)]) == 0
-    capsys.readouterr()
-    assert main(["diagnose", str(log), "--json", "--no-progress", "--overlay", str(ov)]) == 0
-    out = json.loads(capsys.readouterr().out)
+    synth_log(capsys, log, "turbulence:sigma_m_s=1,length_m=40", 1)
+    out = diagnose_json(capsys, log, "--overlay", str(ov))
     assert out["cause"] == "turbulence" and out["overlay"] == str(ov)
     import yaml
 
@@ -250,8 +249,6 @@ def test_turbulence_writes_an_overlay_that_then_explains_it(tmp_path, capsys):
     assert abs(ext["turbulence_sigma_m_s"] - 1.0) <= Z_MAX * est["sigma"]
     assert ext["turbulence_length_m"] == pytest.approx(out["parameters"]["length_m"]["value"], rel=1e-9)
     again = tmp_path / "again.yaml"
-    assert main(["diagnose", str(log), "--vehicle", str(ov), "--json", "--no-progress",
-                 "--overlay", str(again)]) == 0
-    out = json.loads(capsys.readouterr().out)
+    out = diagnose_json(capsys, log, "--vehicle", str(ov), "--overlay", str(again))
     assert out["cause"] == "none" and not again.exists()
     assert any("the vehicle's own turbulence" in n for n in out["notes"])
