@@ -22,8 +22,14 @@ _KEEP = 3  #: cache directories kept per module (the newest)
 _LOCATOR = "ppg_sitl._NumbaModuleLocator"
 
 
+def cache_root() -> Path:
+    """~/.cache/ppg-sitl (or under $XDG_CACHE_HOME): the project's on-disk caches (compiled
+    kernels in numba/, solved trims in trim/)."""
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ppg-sitl"
+
+
 def _cache_base() -> Path:
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ppg-sitl" / "numba"
+    return cache_root() / "numba"
 
 
 def _module_of(path: Path) -> str | None:

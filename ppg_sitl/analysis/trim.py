@@ -129,7 +129,9 @@ TRIM_CACHE_KEEP = 32  #: cached glide trims kept (the newest)
 
 
 def _trim_cache_dir() -> Path:
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ppg-sitl" / "trim"
+    import ppg_sitl
+
+    return ppg_sitl.cache_root() / "trim"
 
 
 def _glide_cache_path(model: Model, u, alt_msl_m: float, guess) -> Path | None:
